@@ -1,0 +1,80 @@
+"""Numbers measured from a run log. All of them are computed on the error e = q_d - q.
+
+- steady_state_error: e at the end of the run, per joint [rad] (signed).
+- overshoot, settling_time: set-point runs only. 1 - e(t)/e(0) is the normalized step
+  response of each joint with an initial error; python-control's step_info gives the
+  overshoot (fraction of the final value) and the 2 % settling time. The worst joint counts.
+- rms_error, max_error: of |e(t)| (Euclidean over joints) [rad].
+- effort: integral of tau^T tau dt [N^2 m^2 s] (Figure 11.19, right).
+- lyapunov V(t) = 1/2 e^T Kp e + 1/2 qdot^T M(q) qdot (section 11.4.2), and its largest
+  increase between two servo cycles [J]; None when there is no stiffness Kp.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+from lab.analysis import SETTLING_THRESHOLD
+
+MIN_STEP = 1e-6  # [rad] a joint with less initial error than this has no step response
+
+
+def step_metrics(t: np.ndarray, e: np.ndarray) -> tuple[float | None, float | None]:
+    """(overshoot, settling_time) of the worst joint of a set-point error response."""
+    overshoots, settlings = [], []
+    for j in range(e.shape[1]):
+        e0 = e[0, j]
+        if abs(e0) < MIN_STEP:
+            continue
+        y = 1.0 - e[:, j] / e0
+        info = control.step_info(y, t, SettlingTimeThreshold=SETTLING_THRESHOLD)
+        overshoots.append(info["Overshoot"] / 100.0)
+        st = info["SettlingTime"]
+        settlings.append(float(st) if np.isfinite(st) else math.nan)
+    if not overshoots:
+        return None, None
+    return float(max(overshoots)), float(max(settlings))
+
+
+def lyapunov(log, kp, dynamics) -> np.ndarray | None:
+    """V(t) = 1/2 e^T Kp e + 1/2 qdot^T M(q) qdot at every logged sample [J]."""
+    kp = np.broadcast_to(np.asarray(kp, dtype=float), (log.nv,))
+    if not np.any(kp > 0):
+        return None
+    e, qdot = log.e, log.qdot
+    V = 0.5 * np.einsum("ij,j,ij->i", e, kp, e)
+    if dynamics.scalar:
+        V += 0.5 * dynamics.M * qdot[:, 0] ** 2
+    else:
+        for i in range(log.n):
+            V[i] += 0.5 * qdot[i] @ dynamics.mass_matrix(log.q[i]) @ qdot[i]
+    return V
+
+
+def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
+    """The metrics of one run as a JSON-ready dict (None where a number does not apply)."""
+    out: dict = {"diverged": status.diverged, "t_diverged": status.t_diverged}
+    if status.reason:
+        out["diverge_reason"] = status.reason
+    if log.n == 0:
+        return out | dict.fromkeys(
+            ["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error", "effort",
+             "lyapunov_max_increase", "final_speed"])
+    e = log.e
+    err_norm = np.linalg.norm(e, axis=1)
+    out["steady_state_error"] = [float(x) for x in e[-1]]
+    if setpoint and not status.diverged:
+        out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
+    else:
+        out["overshoot"], out["settling_time"] = None, None
+    out["rms_error"] = float(np.sqrt(np.mean(err_norm**2)))
+    out["max_error"] = float(err_norm.max())
+    out["effort"] = float(np.sum(log.tau**2) * dt)
+    out["final_speed"] = float(np.linalg.norm(log.qdot[-1]))
+    V = lyapunov(log, kp, dynamics)
+    out["lyapunov_max_increase"] = None if V is None or V.size < 2 else float(max(0.0, np.diff(V).max()))
+    out["lyapunov_initial"] = None if V is None else float(V[0])
+    return out
