@@ -27,7 +27,7 @@ PlotName = Literal["error", "torque", "effort", "lyapunov", "position"]
 PanelName = Literal["theory", "routh", "root_locus"]
 METRIC_NAMES = (
     "diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
-    "max_error", "effort", "final_speed", "lyapunov_max_increase", "lyapunov_initial", "zeta",
+    "max_error", "final_rms_error", "effort", "final_speed", "lyapunov_max_increase", "lyapunov_initial", "zeta",
     "omega_n", "predicted_overshoot", "predicted_settling_time", "linear_overshoot",
     "linear_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
     "routh_first_column", "rhp_poles",

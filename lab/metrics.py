@@ -4,7 +4,8 @@
 - overshoot, settling_time: set-point runs only. 1 - e(t)/e(0) is the normalized step
   response of each joint with an initial error; python-control's step_info gives the
   overshoot (fraction of the final value) and the 2 % settling time. The worst joint counts.
-- rms_error, max_error: of |e(t)| (Euclidean over joints) [rad].
+- rms_error, max_error: of |e(t)| (Euclidean over joints) [rad]; final_rms_error: the RMS
+  over the last quarter of the run, what is left once the start-up transient is over.
 - effort: integral of tau^T tau dt [N^2 m^2 s] (Figure 11.19, right).
 - lyapunov V(t) = 1/2 e^T Kp e + 1/2 qdot^T M(q) qdot (section 11.4.2), and its largest
   increase between two servo cycles [J]; None when there is no stiffness Kp.
@@ -61,19 +62,21 @@ def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
         out["diverge_reason"] = status.reason
     if log.n == 0:
         return out | dict.fromkeys(
-            ["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error", "effort",
+            ["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error", "final_rms_error", "effort",
              "lyapunov_max_increase", "final_speed"])
     e = log.e
     err_norm = np.linalg.norm(e, axis=1)
-    out["steady_state_error"] = [float(x) for x in e[-1]]
+    # a diverged run has no steady state: its last sane sample is not one
+    out["steady_state_error"] = None if status.diverged else [float(x) for x in e[-1]]
     if setpoint and not status.diverged:
         out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
     else:
         out["overshoot"], out["settling_time"] = None, None
     out["rms_error"] = float(np.sqrt(np.mean(err_norm**2)))
     out["max_error"] = float(err_norm.max())
+    out["final_rms_error"] = float(np.sqrt(np.mean(err_norm[3 * log.n // 4 :] ** 2)))
     out["effort"] = float(np.sum(log.tau**2) * dt)
-    out["final_speed"] = float(np.linalg.norm(log.qdot[-1]))
+    out["final_speed"] = None if status.diverged else float(np.linalg.norm(log.qdot[-1]))
     V = lyapunov(log, kp, dynamics)
     out["lyapunov_max_increase"] = None if V is None or V.size < 2 else float(max(0.0, np.diff(V).max()))
     out["lyapunov_initial"] = None if V is None else float(V[0])

@@ -23,8 +23,8 @@ from lab.controllers.base import Controller, Sensed
 from lab.exceptions import ConfigError
 from lab.plant import Plant
 
-Q_MAX = 1e3  # [rad] past this the arm has spun ~160 turns: call it diverged
-QDOT_MAX = 1e4  # [rad/s]
+Q_MAX = 100.0  # [rad] sixteen turns past anything a lesson asks for: call it diverged
+QDOT_MAX = 1e3  # [rad/s]
 VELOCITY_MODES = ("finite_difference", "true")
 
 
@@ -151,7 +151,7 @@ class Simulation:
         else:
             sane = np.abs(q).max() < Q_MAX and np.abs(v).max() < QDOT_MAX and np.isfinite(tau).all()
         if not sane:
-            return self._diverge(self.t, "the state left the sane range (|q| > 1e3 rad, |qdot| > 1e4 rad/s or NaN)")
+            return self._diverge(self.t, "the state left the sane range (|q| > 100 rad, |qdot| > 1000 rad/s or NaN)")
         return True
 
     def _diverge(self, t: float, reason: str) -> bool:
