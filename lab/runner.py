@@ -142,12 +142,27 @@ class RunResult(NamedTuple):
     metrics: dict[str, Any]
 
 
+def likely_cause(built: Built, th: dict[str, Any]) -> str:
+    """A one-line guess at why a run diverged, for the student."""
+    c, lesson = built.controller, built.lesson
+    ki, bound = float(np.max(getattr(c, "ki", 0.0))), th.get("ki_bound")
+    if bound is not None and ki > bound:
+        return f"Ki = {ki:.4g} is above the Routh bound (b + Kd) Kp / M = {bound:.4g}"
+    fastest = np.max(np.sqrt(np.asarray(c.kp, dtype=float))) if built.plant.scalar is False else math.sqrt(c.kp)
+    if lesson.dt * max(fastest, 1e-9) > 0.2:
+        return f"the servo period dt = {lesson.dt:g} s is too long for these gains (sqrt(Kp) dt = {lesson.dt * fastest:.2g})"
+    return "the gains or the model error make the closed loop unstable"
+
+
 def metrics_of(built: Built) -> dict[str, Any]:
     """Measured metrics of the built simulation's log, with its theory numbers."""
     sim, lesson = built.sim, built.lesson
     out = measure(sim.log, sim.status, setpoint=lesson.reference.type == "setpoint",
                   kp=built.controller.kp, dynamics=built.plant.dyn, dt=lesson.dt)
-    out.update(theory(built))
+    th = theory(built)
+    out.update(th)
+    if sim.status.diverged:
+        out["diverge_hint"] = likely_cause(built, th)
     return out
 
 

@@ -1,0 +1,599 @@
+"""One browser tab's lab: a lesson, its simulation thread, its lock. No viser in here.
+
+A `Session` owns the lesson as the student has edited it, the `Built` simulation of it
+and a thread that steps that simulation at wall-clock speed (times the speed factor).
+The GUI (lab/app/gui.py) only calls the methods below; the benchmark and the server
+tests drive sessions the same way, without a browser.
+
+Real time: every TICK the thread works out how far the simulation should have got,
+`t_target = t_anchor + speed * (wall - wall_anchor)`, and steps servo cycles (under the
+lock) until it is there; then it releases the lock and calls `on_tick` (the GUI draws).
+A gain change wakes the thread at once, so the new gain is in the very next servo cycle.
+
+Edits: a gain change goes straight into the running controller (`set_gains`, the run
+continues); every other change (controller, model error, limits, sensing, servo period,
+gravity) rebuilds the simulation from the edited lesson and restarts it.
+
+Analysis (theory numbers, root locus, the lesson's variants run headless) is computed
+off the simulation thread on a job executor, debounced, and published with a version
+number; stale results are dropped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from collections import deque
+from concurrent.futures import Executor, ThreadPoolExecutor
+from typing import Any, Callable, NamedTuple
+
+import numpy as np
+
+from lab import analysis
+from lab.exceptions import LabError
+from lab.lessons import Lesson
+from lab.metrics import step_metrics
+from lab.runner import Built, build, metrics_of, run_one, theory
+
+TICK = 1.0 / 30.0  # [s] one simulation chunk and one frame (the 3D view updates at 30 Hz)
+MAX_LAG = 0.25  # [s] of simulated time behind the wall clock before the run re-anchors
+MAX_CATCH_UP = 4.0  # a late tick may step at most this many ticks' worth of cycles
+ANALYSIS_DELAY = 0.3  # [s] debounce: analysis waits for the sliders to rest this long
+SPEED_RANGE = (0.1, 1.0)
+
+RUNNING, PAUSED, COMPLETE, DIVERGED = "running", "paused", "complete", "diverged"
+GAIN_NAMES = ("kp", "ki", "kd")
+
+
+class LogSnapshot(NamedTuple):
+    """The first `n` rows of a run log, safe to read outside the lock.
+
+    Rows below `n` are never written again (the log only appends, and a reset makes a new
+    log), so a reference to the log plus its row count is a consistent snapshot.
+    """
+
+    t: np.ndarray  # (n,) [s]
+    q: np.ndarray  # (n, nv) [rad]
+    q_des: np.ndarray  # (n, nv) [rad]
+    qdot: np.ndarray  # (n, nv) true velocity [rad/s]
+    tau: np.ndarray  # (n, nv) applied torque [N m]
+
+    @property
+    def n(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def nv(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def e(self) -> np.ndarray:  # (n, nv) [rad]
+        return self.q_des - self.q
+
+
+def snapshot_of(log, n: int | None = None) -> LogSnapshot:
+    n = log.n if n is None else n
+    return LogSnapshot(log.t[:n], log.q[:n], log.q_des[:n], log.qdot[:n], log.tau[:n])
+
+
+class Frame(NamedTuple):
+    """What the GUI needs to draw one frame (taken under the lock, read outside it)."""
+
+    version: int  # bumps on every change of state, settings or analysis
+    run_id: int  # bumps on every reset or rebuild (a new run)
+    state: str  # running | paused | complete | diverged
+    t: float  # simulated time of the last logged sample [s]
+    q: np.ndarray  # (nv,) the last sane configuration [rad]
+    q_des: np.ndarray  # (nv,) the desired configuration at t [rad]
+    log: LogSnapshot
+    notice: str | None  # divergence notice, or None
+    speed: float
+
+
+@dataclasses.dataclass
+class Analysis:
+    """Results computed off the simulation thread for the current settings."""
+
+    generation: int
+    theory: dict[str, Any] = dataclasses.field(default_factory=dict)
+    root_locus: analysis.RootLocus | None = None
+    locus_mb: tuple[float, float] | None = None  # (M, b) the locus was drawn with
+    variants: dict[str, Any] = dataclasses.field(default_factory=dict)  # name -> RunResult
+    variant_errors: dict[str, str] = dataclasses.field(default_factory=dict)
+    final_metrics: dict[str, Any] | None = None  # metrics_of the completed run
+    variants_done: bool = False
+
+
+@dataclasses.dataclass
+class RealTimeStats:
+    """How well the session keeps real time (for the benchmark and the status line)."""
+
+    wall_running: float = 0.0  # [s] wall time spent in the running state
+    sim_advanced: float = 0.0  # [s] simulated time stepped while running
+    slips: int = 0  # times the run fell MAX_LAG behind and was re-anchored
+    slipped: float = 0.0  # [s] simulated time given up by those re-anchors
+    ticks: int = 0
+    step_time: float = 0.0  # [s] wall time spent stepping (inside the lock)
+    tick_time: float = 0.0  # [s] wall time spent in on_tick (outside the lock)
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall second, divided by the speed factor."""
+        return self.sim_advanced / self.wall_running if self.wall_running > 0 else math.nan
+
+
+def _scalar_mb(built: Built) -> tuple[float, float] | None:
+    """(M, b) of the single-joint error dynamics the theory uses (Eq. 11.27-11.30)."""
+    dyn = built.plant.dyn
+    if not dyn.scalar or built.lesson.controller.type not in ("pd", "pid", "computed_torque"):
+        return None
+    if built.lesson.controller.type == "computed_torque":
+        return 1.0, 0.0  # the desired error dynamics e'' + Kd e' + Kp e (+ Ki int e) = 0
+    return float(dyn.M), float(dyn.b)
+
+
+def divergence_notice(built: Built, status) -> str:
+    """One line: when the run diverged and the likely cause, in the chapter's terms."""
+    lesson = built.lesson
+    t = status.t_diverged if status.t_diverged is not None else float("nan")
+    cause = None
+    try:
+        th = theory(built)
+    except Exception:  # the notice must never fail
+        th = {}
+    c = built.controller
+    ki = float(np.max(np.atleast_1d(getattr(c, "ki", 0.0))))
+    bound = th.get("ki_bound")
+    if lesson.controller.type in ("pid", "computed_torque") and bound is not None and ki > bound:
+        cause = (f"Ki = {ki:.3g} is above the Routh bound {bound:.3g} = (b + Kd) Kp / M: "
+                 f"two closed-loop poles are in the right half-plane")
+    elif th.get("rhp_poles"):
+        cause = f"{th['rhp_poles']} closed-loop poles are in the right half-plane (Routh)"
+    elif th.get("closed_loop_poles"):
+        fastest = max(math.hypot(re, im) for re, im in th["closed_loop_poles"])
+        if fastest * lesson.dt > 0.5:
+            cause = (f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
+                     f"(fastest pole |s| = {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; keep it well below 1)")
+    if cause is None:
+        kd = np.atleast_1d(np.asarray(c.kd, dtype=float))
+        if lesson.velocity == "finite_difference" and np.any(kd * lesson.dt > 0.5 * _min_inertia(built)):
+            cause = (f"Kd is too large for the servo period dt = {lesson.dt * 1e3:g} ms "
+                     f"(finite-difference velocity makes the loop unstable)")
+        else:
+            cause = (status.reason or "the state left the sane range") + \
+                "; check the gains against the servo period, the torque limit and the model error"
+    return f"Run diverged at t = {t:.3f} s. Likely cause: {cause}."
+
+
+def _min_inertia(built: Built) -> float:
+    dyn = built.plant.dyn
+    if dyn.scalar:
+        return float(dyn.M)
+    try:
+        M = dyn.mass_matrix(np.asarray(built.sim._q0, dtype=float))  # noqa: SLF001 - read-only
+        return float(np.min(np.diag(M)))
+    except Exception:
+        return 1.0
+
+
+class Session:
+    """One tab's lesson, simulation thread and analysis. Thread-safe; lock is `self.lock`."""
+
+    def __init__(
+        self,
+        lesson: Lesson,
+        *,
+        jobs: Executor | None = None,
+        on_tick: Callable[["Session"], None] | None = None,
+        analysis: bool = True,
+        tick: float = TICK,
+    ) -> None:
+        self.lock = threading.RLock()
+        self._cond = threading.Condition(self.lock)
+        self._own_jobs = jobs is None
+        self._jobs = jobs if jobs is not None else ThreadPoolExecutor(1, thread_name_prefix="lab-analysis")
+        self.on_tick = on_tick
+        self.tick = float(tick)
+        self._analysis_enabled = analysis
+        self.lesson = lesson
+        self.built = build(lesson)
+        self.state = RUNNING
+        self.speed = 1.0
+        self.version = 0
+        self.run_id = 0
+        self.notice: str | None = None
+        self.analysis = Analysis(0)
+        self.stats = RealTimeStats()
+        self.gain_latencies: deque[float] = deque(maxlen=1000)  # [s] set_gains -> first step with it
+        self._gain_request: float | None = None
+        self._force_step = False
+        self._dirty = True
+        self._closed = False
+        self._analysis_gen = 0
+        self._analysis_due: float | None = time.perf_counter()  # right away for the first lesson
+        self._anchor()
+        self._thread = threading.Thread(target=self._run, name=f"lab-session-{id(self):x}", daemon=True)
+
+    # --- lifecycle ------------------------------------------------------------------
+
+    def start(self) -> "Session":
+        self._thread.start()
+        return self
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop the thread and drop the simulation (a closed tab frees its memory)."""
+        with self._cond:
+            self._closed = True
+            self.on_tick = None
+            self._cond.notify_all()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+        if self._own_jobs:
+            self._jobs.shutdown(wait=False, cancel_futures=True)
+        with self.lock:
+            self.built = None  # type: ignore[assignment]
+            self.analysis = Analysis(-1)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # --- controls -------------------------------------------------------------------
+
+    def play(self) -> None:
+        with self._cond:
+            if self.state in (COMPLETE, DIVERGED):
+                self._restart_locked()
+            self.state = RUNNING
+            self._anchor()
+            self._changed()
+
+    def pause(self) -> None:
+        with self._cond:
+            if self.state == RUNNING:
+                self.state = PAUSED
+                self._changed()
+
+    def reset(self) -> None:
+        """Back to t = 0 with the current settings, and run."""
+        with self._cond:
+            self._restart_locked()
+            self.state = RUNNING
+            self._anchor()
+            self._changed()
+
+    def step_once(self) -> None:
+        """Pause and advance one servo cycle."""
+        with self._cond:
+            if self.state == RUNNING:
+                self.state = PAUSED
+            if self.state == PAUSED:
+                self._step_locked(1)
+                self._after_steps_locked()
+            self._changed()
+
+    def set_speed(self, speed: float) -> None:
+        with self._cond:
+            self.speed = float(min(max(speed, SPEED_RANGE[0]), SPEED_RANGE[1]))
+            self._anchor()
+            self._changed()
+
+    def set_gains(self, **gains) -> None:
+        """New gains on the running controller (the run continues; e_int is kept).
+
+        Values are floats (all joints) or per-joint lists. Raises LabError if invalid,
+        leaving the session unchanged.
+        """
+        t_request = time.perf_counter()
+        with self._cond:
+            allowed = set(self.built.controller.gain_names) | set(GAIN_NAMES)
+            bad = [k for k in gains if k not in allowed]
+            if bad:
+                raise LabError(f"controller.{bad[0]}: not a gain; allowed {', '.join(GAIN_NAMES)}")
+            lesson = self.lesson.apply({f"controller.{k}": _plain(v) for k, v in gains.items()})
+            self.built.controller.set_gains(**gains)
+            self.lesson = lesson
+            self.built.lesson = lesson
+            if self.state == RUNNING:
+                self._gain_request = t_request
+                self._force_step = True
+            self._schedule_analysis()
+            self._changed()
+
+    def change(self, settings: dict[str, Any]) -> None:
+        """Apply dotted-key settings (e.g. {"model_error.mass": 0.2}), rebuild, restart.
+
+        Raises LabError (one line) if the settings are invalid; the session is unchanged.
+        """
+        lesson = self.lesson.apply({k: _plain(v) for k, v in settings.items()})
+        self.load(lesson)
+
+    def load(self, lesson: Lesson) -> None:
+        """Switch to another lesson (or an edited one): rebuild and restart."""
+        built = build(lesson)  # outside the lock: may take a few ms; raises LabError
+        with self._cond:
+            was_paused = self.state == PAUSED
+            self.lesson, self.built = lesson, built
+            self.notice = None
+            self.run_id += 1
+            self.state = PAUSED if was_paused else RUNNING
+            self._anchor()
+            self.analysis = Analysis(self._analysis_gen + 1)
+            self._schedule_analysis(delay=0.0)
+            self._changed()
+
+    # --- what the GUI reads -----------------------------------------------------------
+
+    def frame(self) -> Frame:
+        with self.lock:
+            sim = self.built.sim
+            log = sim.log
+            n = log.n
+            snap = snapshot_of(log, n)
+            if n:
+                q, q_des = snap.q[-1].copy(), snap.q_des[-1].copy()
+                t = float(snap.t[-1])
+            else:
+                q = np.atleast_1d(np.asarray(sim.q, dtype=float)).copy()
+                q_des = np.atleast_1d(np.asarray(self.built.reference(0.0).q, dtype=float)).copy()
+                t = 0.0
+            return Frame(self.version, self.run_id, self.state, t, q, q_des, snap, self.notice, self.speed)
+
+    def csv(self) -> str:
+        from lab.runner import csv_text
+
+        with self.lock:
+            log = self.built.sim.log
+            snap = snapshot_of(log)
+        return csv_text(snap)
+
+    def live_metrics(self, frame: Frame | None = None) -> dict[str, Any]:
+        """Measured numbers of the run so far (cheap enough for ~2 Hz on long logs).
+
+        overshoot and settling_time treat the current error as the final one (the run
+        may not have settled yet); once the run is complete use `analysis.final_metrics`,
+        the numbers `lab run` prints.
+        """
+        frame = frame or self.frame()
+        log = frame.log
+        out: dict[str, Any] = {"t": frame.t}
+        if log.n < 2:
+            return out
+        e = log.e
+        out["steady_state_error"] = [float(x) for x in e[-1]]
+        if self.lesson.reference.type == "setpoint" and frame.state != DIVERGED:
+            out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
+        norm = np.linalg.norm(e, axis=1)
+        out["rms_error"] = float(np.sqrt(np.mean(norm**2)))
+        out["max_error"] = float(norm.max())
+        out["effort"] = float(np.sum(log.tau**2) * self.lesson.dt)
+        return out
+
+    # --- the simulation thread ------------------------------------------------------------
+
+    def _run(self) -> None:
+        next_tick = time.perf_counter()
+        while True:
+            with self._cond:
+                while not self._closed and not self._has_work():
+                    self._cond.wait(timeout=self._idle_timeout())
+                if self._closed:
+                    return
+                t0 = time.perf_counter()
+                self._tick_locked(t0)
+                self._maybe_submit_analysis(t0)
+                self._dirty = False
+                cb = self.on_tick
+            t1 = time.perf_counter()
+            self.stats.step_time += t1 - t0
+            if cb is not None:
+                try:
+                    cb(self)  # outside the lock: drawing never blocks the GUI callbacks
+                except Exception as exc:  # a drawing error must not kill the simulation
+                    _report(exc)
+            t2 = time.perf_counter()
+            self.stats.tick_time += t2 - t1
+            self.stats.ticks += 1
+            next_tick = max(next_tick + self.tick, t2 - self.tick)
+            with self._cond:
+                if not self._closed and not self._force_step and not self._dirty:
+                    self._cond.wait(timeout=max(0.0, next_tick - time.perf_counter()))
+
+    def _has_work(self) -> bool:
+        if self.state == RUNNING or self._dirty or self._force_step:
+            return True
+        return self._analysis_due is not None and time.perf_counter() >= self._analysis_due
+
+    def _idle_timeout(self) -> float | None:
+        if self._analysis_due is None:
+            return None
+        return max(0.0, self._analysis_due - time.perf_counter())
+
+    def _tick_locked(self, now: float) -> None:
+        if self.state != RUNNING:
+            self._force_step = False
+            return
+        sim, dt = self.built.sim, self.lesson.dt
+        wall = now - self._wall_anchor
+        target = self._sim_anchor + self.speed * wall
+        n_total = self._n_total()
+        max_steps = max(1, int(math.ceil(MAX_CATCH_UP * self.tick * self.speed / dt)))
+        want = int(math.floor((target - sim.t) / dt + 1e-9)) + 1 if target >= sim.t else 0
+        if self._force_step:
+            want = max(want, 1)
+        steps = min(want, max_steps, n_total + 1 - sim.k)
+        t_before = sim.t
+        self._step_locked(steps)
+        self.stats.sim_advanced += (sim.t - t_before) / self.speed
+        self.stats.wall_running += now - self._last_tick if self._last_tick is not None else 0.0
+        self._last_tick = now
+        lag = target - sim.t
+        if lag > MAX_LAG * self.speed and self.state == RUNNING:
+            self.stats.slips += 1
+            self.stats.slipped += lag
+            self._anchor()
+        self._after_steps_locked()
+
+    def _step_locked(self, steps: int) -> None:
+        sim = self.built.sim
+        for _ in range(steps):
+            if not sim.step():
+                break
+            if self._gain_request is not None:
+                self.gain_latencies.append(time.perf_counter() - self._gain_request)
+                self._gain_request = None
+        self._force_step = False
+
+    def _after_steps_locked(self) -> None:
+        sim = self.built.sim
+        if sim.status.diverged and self.state != DIVERGED:
+            self.state = DIVERGED
+            self.notice = divergence_notice(self.built, sim.status)
+            self._changed()
+        elif sim.k > self._n_total() and self.state in (RUNNING, PAUSED):
+            self.state = COMPLETE
+            self._submit_final_metrics()
+            self._changed()
+
+    def _n_total(self) -> int:
+        return int(round(self.lesson.duration / self.lesson.dt))
+
+    def _restart_locked(self) -> None:
+        self.built.sim.reset()
+        self.notice = None
+        self.run_id += 1
+        self.analysis.final_metrics = None
+
+    def _anchor(self) -> None:
+        self._wall_anchor = time.perf_counter()
+        self._sim_anchor = self.built.sim.t
+        self._last_tick: float | None = None
+
+    def _changed(self) -> None:
+        self.version += 1
+        self._dirty = True
+        self._cond.notify_all()
+
+    # --- analysis jobs ---------------------------------------------------------------------
+
+    def _schedule_analysis(self, delay: float = ANALYSIS_DELAY) -> None:
+        if self._analysis_enabled:
+            self._analysis_due = time.perf_counter() + delay
+
+    def _maybe_submit_analysis(self, now: float) -> None:
+        if self._analysis_due is None or now < self._analysis_due:
+            return
+        self._analysis_due = None
+        if not self._analysis_enabled:
+            return
+        self._analysis_gen += 1
+        gen, lesson = self._analysis_gen, self.lesson
+        try:
+            self._jobs.submit(self._analysis_job, gen, lesson)
+        except RuntimeError:  # executor shut down: the server is stopping
+            pass
+
+    def _publish(self, gen: int, update: Callable[[Analysis], None]) -> bool:
+        with self._cond:
+            if self._closed or gen != self._analysis_gen:
+                return False
+            if self.analysis.generation != gen:
+                final = self.analysis.final_metrics
+                self.analysis = Analysis(gen, final_metrics=final)
+            update(self.analysis)
+            self._changed()
+            return True
+
+    def _analysis_job(self, gen: int, lesson: Lesson) -> None:
+        try:
+            built = build(lesson)
+            th = theory(built)
+            rl = mb = None
+            mb = _scalar_mb(built)
+            if mb is not None and ("root_locus" in lesson.analysis or "routh" in lesson.analysis):
+                c = built.controller
+                rl = analysis.root_locus_ki(mb[0], mb[1], float(c.kp), float(c.kd), float(getattr(c, "ki", 0.0)))
+        except Exception as exc:
+            _report(exc)
+            return
+
+        def put_theory(a: Analysis) -> None:
+            a.theory, a.root_locus, a.locus_mb = th, rl, mb
+
+        if not self._publish(gen, put_theory):
+            return
+        for name in lesson.variants:
+            if self._closed or gen != self._analysis_gen:
+                return
+            try:
+                result = run_one(lesson, name)
+                err = None
+            except LabError as exc:
+                result, err = None, str(exc)
+            except Exception as exc:  # a variant must never take the session down
+                result, err = None, f"{type(exc).__name__}: {exc}"
+
+            def put_variant(a: Analysis, name=name, result=result, err=err) -> None:
+                if result is not None:
+                    a.variants[name] = result
+                else:
+                    a.variant_errors[name] = err or "failed"
+
+            if not self._publish(gen, put_variant):
+                return
+
+        def done(a: Analysis) -> None:
+            a.variants_done = True
+
+        self._publish(gen, done)
+
+    def _submit_final_metrics(self) -> None:
+        built, log, status = self.built, self.built.sim.log, self.built.sim.status
+        run_id = self.run_id
+        frozen = dataclasses.replace(built, sim=_FinishedSim(log, status))
+
+        def job() -> None:
+            try:
+                m = metrics_of(frozen)
+            except Exception as exc:
+                _report(exc)
+                return
+            with self._cond:
+                if self.run_id == run_id and not self._closed:
+                    self.analysis.final_metrics = m
+                    self._changed()
+
+        try:
+            self._jobs.submit(job)
+        except RuntimeError:
+            pass
+
+
+class _FinishedSim(NamedTuple):
+    """A finished run's log and status, standing in for the Simulation in metrics_of."""
+
+    log: Any
+    status: Any
+
+
+def _plain(value):
+    """numpy values -> plain Python (pydantic and TOML want floats and lists)."""
+    if isinstance(value, np.ndarray):
+        return [float(x) for x in value.ravel()]
+    if isinstance(value, (list, tuple)):
+        return [float(x) for x in value]
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value
+
+
+def _report(exc: Exception) -> None:
+    import traceback
+
+    traceback.print_exception(type(exc), exc, exc.__traceback__, limit=8)
