@@ -172,7 +172,7 @@ def _min_inertia(built: Built) -> float:
     if dyn.scalar:
         return float(dyn.M)
     try:
-        M = dyn.mass_matrix(np.asarray(built.sim._q0, dtype=float))  # noqa: SLF001 - read-only
+        M = dyn.mass_matrix(np.asarray(built.robot.q_home, dtype=float))
         return float(np.min(np.diag(M)))
     except Exception:
         return 1.0
@@ -248,6 +248,8 @@ class Session:
 
     def play(self) -> None:
         with self._cond:
+            if self._closed:
+                return
             if self.state in (COMPLETE, DIVERGED):
                 self._restart_locked()
             self.state = RUNNING
@@ -256,6 +258,8 @@ class Session:
 
     def pause(self) -> None:
         with self._cond:
+            if self._closed:
+                return
             if self.state == RUNNING:
                 self.state = PAUSED
                 self._changed()
@@ -263,6 +267,8 @@ class Session:
     def reset(self) -> None:
         """Back to t = 0 with the current settings, and run."""
         with self._cond:
+            if self._closed:
+                return
             self._restart_locked()
             self.state = RUNNING
             self._anchor()
@@ -271,6 +277,8 @@ class Session:
     def step_once(self) -> None:
         """Pause and advance one servo cycle."""
         with self._cond:
+            if self._closed:
+                return
             if self.state == RUNNING:
                 self.state = PAUSED
             if self.state == PAUSED:
@@ -280,18 +288,23 @@ class Session:
 
     def set_speed(self, speed: float) -> None:
         with self._cond:
+            if self._closed:
+                return
             self.speed = float(min(max(speed, SPEED_RANGE[0]), SPEED_RANGE[1]))
             self._anchor()
             self._changed()
 
-    def set_gains(self, **gains) -> None:
+    def set_gains(self, requested_at: float | None = None, **gains) -> None:
         """New gains on the running controller (the run continues; e_int is kept).
 
         Values are floats (all joints) or per-joint lists. Raises LabError if invalid,
-        leaving the session unchanged.
+        leaving the session unchanged. `requested_at` (perf_counter time of the GUI
+        event) is where the gain-latency measurement starts; default: now.
         """
-        t_request = time.perf_counter()
+        t_request = time.perf_counter() if requested_at is None else requested_at
         with self._cond:
+            if self._closed:
+                return
             allowed = set(self.built.controller.gain_names) | set(GAIN_NAMES)
             bad = [k for k in gains if k not in allowed]
             if bad:
@@ -318,6 +331,8 @@ class Session:
         """Switch to another lesson (or an edited one): rebuild and restart."""
         built = build(lesson)  # outside the lock: may take a few ms; raises LabError
         with self._cond:
+            if self._closed:
+                return
             was_paused = self.state == PAUSED
             self.lesson, self.built = lesson, built
             self.notice = None
@@ -349,8 +364,9 @@ class Session:
         from lab.runner import csv_text
 
         with self.lock:
-            log = self.built.sim.log
-            snap = snapshot_of(log)
+            if self._closed:
+                return ""
+            snap = snapshot_of(self.built.sim.log)
         return csv_text(snap)
 
     def live_metrics(self, frame: Frame | None = None) -> dict[str, Any]:
@@ -431,7 +447,7 @@ class Session:
         t_before = sim.t
         self._step_locked(steps)
         self.stats.sim_advanced += (sim.t - t_before) / self.speed
-        self.stats.wall_running += now - self._last_tick if self._last_tick is not None else 0.0
+        self.stats.wall_running += now - self._last_tick
         self._last_tick = now
         lag = target - sim.t
         if lag > MAX_LAG * self.speed and self.state == RUNNING:
@@ -471,9 +487,8 @@ class Session:
         self.analysis.final_metrics = None
 
     def _anchor(self) -> None:
-        self._wall_anchor = time.perf_counter()
+        self._wall_anchor = self._last_tick = time.perf_counter()
         self._sim_anchor = self.built.sim.t
-        self._last_tick: float | None = None
 
     def _changed(self) -> None:
         self.version += 1
