@@ -45,6 +45,16 @@ def _finite(v):
     return v
 
 
+MAX_GAIN = 1e6  # the same bound the controllers enforce
+
+
+def _gain(v):
+    values = v if isinstance(v, list) else [v]
+    if any(x is not None and not (math.isfinite(x) and 0.0 <= x <= MAX_GAIN) for x in values):
+        raise ValueError(f"a gain must be in [0, {MAX_GAIN:g}]")
+    return v
+
+
 class Text(_Strict):
     objective: str
     try_this: str
@@ -60,7 +70,7 @@ class ControllerSpec(_Strict):
     anti_windup: Literal["none", "clamp", "conditional"] = "none"
     e_int_max: Gain | None = None
 
-    _check = field_validator("kp", "ki", "kd", "e_int_max")(_finite)
+    _check = field_validator("kp", "ki", "kd", "e_int_max")(_gain)
 
 
 class ModelErrorSpec(_Strict):
@@ -160,6 +170,12 @@ class Lesson(_Strict):
             bad = {"id", "variants", "expect"} & set(over)
             if bad:
                 raise ValueError(f"variants.{name}: may not set {', '.join(sorted(bad))}")
+        if self.variants:
+            for name in self.variants:  # each variant must itself be a valid lesson
+                try:
+                    self.variant(name)
+                except LessonError as exc:
+                    raise ValueError(str(exc).replace(f"lesson {self.id}, variant {name}: ", f"variants.{name}: ")) from None
         names = set(self.variants) | {"base"}
         for ex in self.expect:
             for ref in (ex.variant, ex.below_variant, ex.above_variant):
@@ -273,17 +289,22 @@ def _fields_at(loc: tuple) -> list[str] | None:
 
 
 def _one_line(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
+    errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")  # typos first
+    err = errors[0]
     loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or p in ("float", "list[float]", "bool"))))
-    where = ".".join(str(p) for p in loc) or "preset"
+    where = ".".join(str(p) for p in loc)
+    prefix = f"{source}: {where}: " if where else f"{source}: "
     if err["type"] == "extra_forbidden":
         allowed = _fields_at(loc[:-1])
         hint = f"; allowed: {', '.join(allowed)}" if allowed else ""
         return f"{source}: unknown field {where!r}{hint}"
     if err["type"] == "missing":
-        return f"{source}: {where}: required field is missing"
+        return f"{prefix}required field is missing"
     msg = err["msg"].removeprefix("Value error, ")
-    return f"{source}: {where}: {msg} (got {err.get('input')!r})" if err["type"] != "value_error" or "got" not in msg else f"{source}: {where}: {msg}"
+    got = err.get("input")
+    if isinstance(got, (dict, list)) or len(repr(got)) > 60 or "got" in msg:
+        return f"{prefix}{msg}"
+    return f"{prefix}{msg} (got {got!r})"
 
 
 def validate(data: dict[str, Any], source: str = "preset") -> Lesson:

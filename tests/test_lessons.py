@@ -84,8 +84,12 @@ def test_wrong_number_of_gains_is_caught_at_build():
 
 
 def test_absurd_gain_is_refused():
-    with pytest.raises(InvalidGain, match=r"controller.kd: must be in \[0, 1e\+06\]"):
-        lab.build(load_lesson("pd-horizontal").apply({"controller.kd": -3.0}))
+    with pytest.raises(LessonError, match=r"controller.kd: a gain must be in \[0, 1e\+06\] \(got -3.0\)"):
+        load_lesson("pd-horizontal").apply({"controller.kd": -3.0})
+    built = lab.build(load_lesson("pd-horizontal"))  # the GUI changes gains on a live controller
+    with pytest.raises(InvalidGain, match=r"controller.kp: must be in \[0, 1e\+06\]"):
+        built.controller.set_gains(kp=1e9)
+    assert built.controller.kp == 10.0  # unchanged
 
 
 def test_presets_are_size_limited_and_must_be_toml():
@@ -113,3 +117,9 @@ def test_expect_must_name_declared_variants_and_known_metrics():
 
 def test_all_errors_are_lab_errors():
     assert issubclass(LessonError, LabError) and issubclass(InvalidGain, LabError)
+
+
+def test_a_bad_variant_is_caught_when_the_preset_loads():
+    text = load_lesson("pd-horizontal").to_toml()
+    with pytest.raises(LessonError, match="variants.fast: unknown field 'controller.kpp'"):
+        lesson_from_text(text + '\n[variants.fast]\n"controller.kpp" = 3.0\n', "course.toml")
