@@ -273,17 +273,18 @@ def parse_settings(pairs: list[str]) -> dict[str, Any]:
 
 
 def _fields_at(loc: tuple) -> list[str] | None:
-    model: Any = Lesson
+    """The field names of the schema table at `loc` (e.g. ("controller",)), for error hints."""
+    model: type[BaseModel] | None = Lesson
     for part in loc:
-        if isinstance(part, int) or model is None:
-            model = ExpectSpec if part is not None and model is None else model
+        if isinstance(part, int):  # an index into [[expect]]
             continue
-        field = getattr(model, "model_fields", {}).get(part)
+        field = model.model_fields.get(part) if model is not None else None
         if field is None:
             return None
         ann = field.annotation
-        model = next((a for a in (ann, *getattr(ann, "__args__", ())) if isinstance(a, type) and issubclass(a, BaseModel)), None)
-        if part == "expect":
+        candidates = (ann, *getattr(ann, "__args__", ()))
+        model = next((a for a in candidates if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        if model is None and part == "expect":
             model = ExpectSpec
     return list(model.model_fields) if model is not None else None
 

@@ -9,7 +9,7 @@ and the Simulation; `run(lesson)` runs the base (and every variant) and measures
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np

@@ -105,7 +105,6 @@ def test_saturation_clips_per_joint():
 
 def test_model_error_scales_what_the_controller_believes():
     robot = load_robot("single_joint")
-    exact = controller_model(robot.model, 9.81, ModelError())
     wrong = controller_model(robot.model, 9.81, ModelError(mass=0.2, com=-0.5, friction=1.0))
     # gravity torque m~ g r~ = 1.2 * 0.5 * m g r; friction 2 b
     assert wrong.gravity_torque(0.0) == pytest.approx(1.2 * 0.5 * 0.981, rel=1e-9)
