@@ -13,6 +13,19 @@ The feedforward acceleration is computed exactly: with X_bd = X_sb^-1 X_sd and
 W = [Ad_X_bd] V_d, d/dt W = [Ad_X_bd] Vdot_d - [ad_V_b] W (it is [Ad_X_bd] Vdot_d when the
 arm is on the reference, the chapter's approximation).
 
+How it is computed. With a = the bracket above (the commanded Vdot_b), the torque is
+
+    tau = J_b^T Lambda~ (a - Jdot_b thetadot + k_n V_b) + h~ - M~ k_n thetadot
+
+(h~ - M~ k_n thetadot is one inverse-dynamics call, rnea~(theta, thetadot, -k_n thetadot)).
+For a square, non-singular J_b (the UR5) this IS the chapter's law: J_b^T Lambda J_b M^-1 = I,
+so J_b^T eta = h - J_b^T Lambda Jdot_b thetadot, and the k_n terms cancel. Where J_b^T
+Lambda J_b M^-1 != I -- an arm with more than six joints, or the damped directions near a
+singularity -- the difference is N^T (h~ - M~ k_n thetadot) with N^T = I - J^T Lambda J M^-1:
+gravity is still held in those directions and self-motion is damped at the rate
+`null_damping` k_n [1/s] (without it a Panda's elbow falls under gravity while the hand
+holds its pose). tests/test_task_space.py checks the form against the literal law.
+
 Gains are in acceleration units, as in computed torque (Kp [1/s^2], Kd [1/s], Ki [1/s^3]):
 with the exact model the error obeys Xe'' + Kd Xe' + Kp Xe + Ki int(Xe) = 0 near the
 reference. Each gain is one number or six in the BOOK's twist order
@@ -20,8 +33,13 @@ reference. Each gain is one number or six in the BOOK's twist order
 Motion is the other way round; lab.se3 converts).
 
 Lambda~ is inverted through the eigen-decomposition of A = J_b M~^-1 J_b^T with a damped
-inverse w / (w^2 + lambda^2), lambda = `damping` * w_max: equal to A^-1 away from
-singularities, finite at them (and for arms with fewer than six joints). `notice` says when
+inverse w / (w^2 + l^2), l = `damping` * w_max: 1/w to 1e-4 for eigenvalues w > 0.01 w_max,
+finite at singularities and for arms with fewer than six joints. Because h~ is carried by
+the inverse-dynamics term, damping changes the transient in the weak directions only, never
+the equilibrium (X_e = 0 at rest). Measured on the UR5 (kp 100, kd 20): damping 1e-6 tracks
+as well but lets an out-of-reach target whip the elbow back and forth through the
+singularity (qdot ~ 240 rad/s, tau ~ 1e5 N m, never settling); 1e-4 settles there; 1e-3
+settles gently but doubles the tracking error along a circle. `notice` says when
 sigma_min(J_b) is small or the target is out of reach; tau is never NaN.
 
 The controller uses the model's M~ and h~ (lab.model.controller_model), so model error
@@ -33,16 +51,38 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack  # dsyev/dgesdd direct: a third of numpy.linalg's call overhead
+from scipy.linalg import lapack  # dsyev/dgesdd directly: a third of numpy.linalg's call overhead
 
 from lab.controllers.base import MAX_GAIN, Controller, ErrorIntegral, Reference, Sensed
 from lab.exceptions import ConfigError, InvalidGain
 from lab.se3 import FixedTarget, SE3Trajectory, frame_id, reach_notice, sample_poses, to_book, to_pin
 
-DAMPING = 1e-5  # relative damping of A = J M^-1 J^T: lambda = DAMPING * w_max
+DAMPING = 1e-4  # relative damping of A = J M^-1 J^T: l = DAMPING * w_max (see the docstring)
+NULL_DAMPING = 10.0  # [1/s] damping of self-motion (redundant arms, damped directions)
 SINGULARITY_SIGMA = 0.02  # sigma_min(J_b) below this: "near a singularity" notice
 CHECK_EVERY = 10  # servo cycles between two singular-value checks of J_b (an SVD costs ~4 us)
 GAIN_ORDER = "(omega_x, omega_y, omega_z, v_x, v_y, v_z)"
+
+
+def feedforward(X_bd: pin.SE3, V_d: pin.Motion, Vdot_d: pin.Motion, V_b: np.ndarray) -> tuple[pin.Motion, np.ndarray]:
+    """(W, d/dt W) with W = [Ad_X_bd] V_d, the desired twist seen from {b}, pinocchio order.
+
+    X_bd = X_sb^-1 X_sd moves as Xdot_bd = -[V_b] X_bd + X_bd [V_d], so
+    d/dt([Ad_X_bd] V_d) = [Ad_X_bd] Vdot_d - [ad_V_b] [Ad_X_bd] V_d.
+    """
+    W = X_bd.act(V_d)
+    return W, X_bd.act(Vdot_d).vector - pin.Motion(V_b).cross(W).vector
+
+
+def damped_inverse(A: np.ndarray, damping: float = DAMPING) -> np.ndarray:
+    """A^-1 of a symmetric positive semi-definite A, damped: U diag(w/(w^2+l^2)) U^T with
+    A = U diag(w) U^T (LAPACK dsyev) and l = damping * w_max. Zeros for a non-finite A."""
+    w, U, info = lapack.dsyev(A)
+    if info != 0 or not np.isfinite(w[-1]):
+        return np.zeros_like(A)
+    w = np.maximum(w, 0.0)
+    lam = damping * w[-1]
+    return (U * (w / (w * w + (lam * lam + 1e-300)))) @ U.T
 
 
 def task_gain(name: str, value) -> np.ndarray:
@@ -56,6 +96,14 @@ def task_gain(name: str, value) -> np.ndarray:
 
 
 class TaskSpace(Controller):
+    """tau from the pose error on SE(3); see the module docstring for the law.
+
+    model: the controller's PinocchioDynamics (M~, h~: .model, .data, .b); frame: the
+    end-effector frame (id or name; default the model's last frame); se3_ref: the SE(3)
+    reference (default: hold the pose the arm starts in); damping: relative damping of
+    Lambda~; null_damping: k_n [1/s].
+    """
+
     name = "task_space"
     uses_model = True
 
@@ -71,12 +119,16 @@ class TaskSpace(Controller):
         frame: int | str | None = None,
         se3_ref: SE3Trajectory | None = None,
         damping: float = DAMPING,
+        null_damping: float = NULL_DAMPING,
         **gains,
     ) -> None:
         if scalar or not hasattr(model, "model"):
-            raise ConfigError("controller.type: task_space needs a multi-joint robot (a pinocchio model, not the one-joint fast path)")
+            raise ConfigError("controller.type: task_space needs a multi-joint robot "
+                              "(a pinocchio model, not the one-joint fast path)")
         if not (np.isfinite(damping) and 0.0 < damping < 1.0):
             raise ConfigError(f"controller.damping: must be in (0, 1), got {damping}")
+        if not (np.isfinite(null_damping) and 0.0 <= null_damping <= MAX_GAIN):
+            raise ConfigError(f"controller.null_damping: must be in [0, {MAX_GAIN:g}] [1/s], got {null_damping}")
         super().__init__(nv, scalar, dt)
         self.kp, self.ki, self.kd = np.zeros(6), np.zeros(6), np.zeros(6)  # book order
         self._kp, self._ki, self._kd = np.zeros(6), np.zeros(6), np.zeros(6)  # pinocchio order
@@ -87,6 +139,7 @@ class TaskSpace(Controller):
         self._friction = bool(np.any(self._b))
         self.fid = frame_id(self._m, frame if frame is not None else self._m.nframes - 1)
         self.damping = float(damping)
+        self.null_damping = float(null_damping)
         if e_int_max is not None:
             e_int_max = to_pin(task_gain("e_int_max", e_int_max))
         self.e_int = ErrorIntegral(6, False, anti_windup, e_int_max)
@@ -117,12 +170,13 @@ class TaskSpace(Controller):
         self.e_int.reset()
         self._k = 0
         self._sigma_min = np.inf
+        nv = self.nv
         self.Lambda = np.zeros((6, 6))  # last Lambda~ (6, 6), pinocchio order (v, omega)
-        self._drift = np.zeros(6)  # last J M~^-1 h~ - Jdot thetadot, pinocchio order
+        self._last = (np.zeros(nv), np.zeros(nv), np.zeros((6, nv)), np.zeros((6, nv)))  # q, v, J, Jdot
         self._X_e = np.zeros(6)  # last X_e, pinocchio order
         self._V_e = np.zeros(6)
 
-    # --- what the GUI and the runner read --------------------------------------------
+    # --- what the GUI, the runner and the tests read ----------------------------------
 
     @property
     def X_e(self) -> np.ndarray:
@@ -136,8 +190,15 @@ class TaskSpace(Controller):
 
     @property
     def eta(self) -> np.ndarray:
-        """The last eta~ = Lambda~ (J_b M~^-1 h~ - Jdot_b thetadot) (6,), pinocchio order (f, m)."""
-        return self.Lambda @ self._drift
+        """eta~ = Lambda~ (J_b M~^-1 h~ - Jdot_b thetadot) at the last cycle (6,), pinocchio order (f, m).
+
+        Not needed by compute() (see the module docstring); evaluated here for display and tests.
+        """
+        q, v, J, Jdot = self._last
+        m = self._m
+        d = m.createData()
+        h = pin.nonLinearEffects(m, d, q, v) + self._b * v
+        return self.Lambda @ (J @ pin.computeMinverse(m, d, q) @ h - Jdot @ v)
 
     @property
     def sigma_min(self) -> float:
@@ -156,18 +217,8 @@ class TaskSpace(Controller):
 
     # --- the control law --------------------------------------------------------------
 
-    def damped_inverse(self, A: np.ndarray) -> np.ndarray:
-        """A^-1 for the symmetric positive semi-definite A, damped: U diag(w/(w^2+l^2)) U^T,
-        l = damping * w_max (A = U diag(w) U^T by LAPACK's dsyev)."""
-        w, U, info = lapack.dsyev(A)
-        if info != 0:  # only for a non-finite A: no torque from it
-            return np.zeros_like(A)
-        w = np.maximum(w, 0.0)
-        lam = self.damping * w[-1]
-        return (U * (w / (w * w + (lam * lam + 1e-300)))) @ U.T
-
     def compute(self, t: float, sensed: Sensed, ref: Reference):
-        m, d, fid = self._m, self._d, self.fid
+        m, d, fid, kn = self._m, self._d, self.fid, self.null_damping
         q, v = sensed.q, sensed.qdot
         # one pass: forward kinematics, J and Jdot of every joint
         pin.computeJointJacobiansTimeVariation(m, d, q, v)
@@ -177,33 +228,31 @@ class TaskSpace(Controller):
         J = pin.getFrameJacobian(m, d, fid, pin.LOCAL)  # J_b (6, nv), rows (v, omega)
         Jdot = pin.getFrameJacobianTimeVariation(m, d, fid, pin.LOCAL)
         Minv = pin.computeMinverse(m, d, q)  # M~^-1 (nv, nv)
-        h = pin.nonLinearEffects(m, d, q, v)  # h~ (nv,): Coriolis + gravity ...
+        u = pin.rnea(m, d, q, v, -kn * v)  # h~ - M~ k_n thetadot (nv,)
         if self._friction:
-            h = h + self._b * v  # ... + viscous friction b~ thetadot
+            u = u + self._b * v  # h~ includes the model's viscous friction b~ thetadot
 
         X_sd, V_d, Vdot_d = self.se3_ref(t)
         X_bd = X_sb.actInv(X_sd)  # X_sb^-1 X_sd
         X_e = pin.log6(X_bd).vector  # (6,) pinocchio order
         V_b = J @ v
-        W = X_bd.act(pin.Motion(V_d[3:], V_d[:3]))  # [Ad_X_bd] V_d, in {b}
-        V_e = W.vector - V_b
-        ff = X_bd.act(pin.Motion(Vdot_d[3:], Vdot_d[:3])).vector - pin.Motion(V_b).cross(W).vector
+        W, ff = feedforward(X_bd, pin.Motion(V_d[3:], V_d[:3]), pin.Motion(Vdot_d[3:], Vdot_d[:3]), V_b)
+        V_e = W.vector - V_b  # [Ad_X_bd] V_d - V_b
 
         if self._conditional:
             e_int = self.e_int.update(X_e, self.dt, bool(np.any(sensed.saturated)))
         else:
             e_int = self.e_int.update(X_e, self.dt, False)
-        Vdot_cmd = ff + self._kp * X_e + self._ki * e_int + self._kd * V_e
+        a = ff + self._kp * X_e + self._ki * e_int + self._kd * V_e  # the commanded Vdot_b
 
-        JMinv = J @ Minv
-        Lambda = self.damped_inverse(JMinv @ J.T)
-        drift = JMinv @ h - Jdot @ v  # eta~ = Lambda~ drift
-        F = Lambda @ (Vdot_cmd + drift)  # F_b = Lambda~ Vdot_cmd + eta~, in {b}, (f, m)
-        tau = J.T @ F
+        Lambda = damped_inverse((J @ Minv) @ J.T, self.damping)
+        F = Lambda @ (a - Jdot @ v + kn * V_b)  # the wrench in {b} beyond what u carries, (f, m)
+        tau = J.T @ F + u
         self.e_int.note_command(F)
 
         self._k += 1
         if self._k % CHECK_EVERY == 1:
             self._sigma_min = float(lapack.dgesdd(J, compute_uv=0)[1][-1])
-        self.Lambda, self._drift, self._X_e, self._V_e = Lambda, drift, X_e, V_e
+        self.Lambda, self._X_e, self._V_e = Lambda, X_e, V_e
+        self._last = (q, v, J, Jdot)
         return tau
