@@ -100,6 +100,7 @@ class Analysis:
     theory: dict[str, Any] = dataclasses.field(default_factory=dict)
     root_locus: analysis.RootLocus | None = None
     locus_mb: tuple[float, float] | None = None  # (M, b) the locus was drawn with
+    gains: tuple[float, float, float] | None = None  # (kp, kd, ki) the theory was computed for
     variants: dict[str, Any] = dataclasses.field(default_factory=dict)  # name -> RunResult
     variant_errors: dict[str, str] = dataclasses.field(default_factory=dict)
     final_metrics: dict[str, Any] | None = None  # metrics_of the completed run
@@ -529,17 +530,19 @@ class Session:
         try:
             built = build(lesson)
             th = theory(built)
-            rl = mb = None
+            rl = gains = None
             mb = _scalar_mb(built)
-            if mb is not None and ("root_locus" in lesson.analysis or "routh" in lesson.analysis):
+            if mb is not None:
                 c = built.controller
-                rl = analysis.root_locus_ki(mb[0], mb[1], float(c.kp), float(c.kd), float(getattr(c, "ki", 0.0)))
+                gains = (float(c.kp), float(c.kd), float(getattr(c, "ki", 0.0)))
+                if "root_locus" in lesson.analysis or "routh" in lesson.analysis:
+                    rl = analysis.root_locus_ki(mb[0], mb[1], *gains)
         except Exception as exc:
             _report(exc)
             return
 
         def put_theory(a: Analysis) -> None:
-            a.theory, a.root_locus, a.locus_mb = th, rl, mb
+            a.theory, a.root_locus, a.locus_mb, a.gains = th, rl, mb, gains
 
         if not self._publish(gen, put_theory):
             return

@@ -1,0 +1,296 @@
+"""The 3D view of one tab: the lesson's robot, its desired configuration as a ghost, a trail.
+
+The URDF is loaded with yourdfpy (package:// mesh paths resolved by the robot registry)
+and drawn with viser.extras.ViserUrdf, twice: the robot, and a translucent green ghost
+at q_d. Poses are set straight from the joint angles: each moving joint frame gets
+origin * exp(axis q) as one quaternion (no scene-graph forward kinematics per frame),
+so drawing a UR5 at 30 Hz costs a few dozen small messages.
+
+In the light mode (`lab serve --lite`) the meshes are simplified by vertex clustering:
+software WebGL (a laptop without a GPU, the test browser) renders them several times
+faster.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+import viser
+import yourdfpy
+from viser.extras import ViserUrdf
+
+from lab.robots import Robot
+
+GHOST_RGBA = (0.2, 0.75, 0.35, 0.3)  # the desired configuration q_d
+TRAIL_RGB = (230, 90, 20)
+TRAIL_POINTS = 1200  # end-effector positions kept (30 Hz: 40 s before thinning)
+LITE_CELLS = 60  # vertex-clustering grid: cells along the robot's largest extent
+
+_load_lock = threading.Lock()
+
+
+def _cluster(mesh: trimesh.Trimesh, cell: float) -> trimesh.Trimesh:
+    """A low-poly copy: vertices snapped to a grid of `cell` [m] and merged; colour kept."""
+    if len(mesh.faces) < 2000:  # primitives (boxes, cylinders) are already light
+        return mesh
+    keys = np.floor(mesh.vertices / cell).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    sums = np.zeros((first.size, 3))
+    np.add.at(sums, inverse, mesh.vertices)
+    vertices = sums / np.bincount(inverse, minlength=first.size)[:, None]
+    faces = inverse[mesh.faces]
+    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    faces = faces[keep]
+    _, unique_rows = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    faces = faces[np.sort(unique_rows)]  # one copy of each face, orientation kept
+    if len(faces) < 4:
+        return mesh
+    color = _main_color(mesh)
+    low = trimesh.Trimesh(vertices, faces, process=False)
+    low.visual = trimesh.visual.ColorVisuals(low, face_colors=np.tile(color, (len(faces), 1)))
+    return low
+
+
+def _main_color(mesh: trimesh.Trimesh) -> np.ndarray:
+    try:
+        visual = mesh.visual
+        if isinstance(visual, trimesh.visual.TextureVisuals):
+            visual = visual.to_color()
+        fc = np.asarray(visual.face_colors)
+        if fc.size:
+            return np.median(fc, axis=0).astype(np.uint8)
+    except Exception:
+        pass
+    return np.array([180, 180, 190, 255], dtype=np.uint8)
+
+
+_urdf_cache: dict[tuple[str, bool], yourdfpy.URDF] = {}
+
+
+def load_urdf(robot: Robot, lite: bool = False) -> yourdfpy.URDF:
+    """The robot's URDF with its visual meshes (cached per robot; shared read-only by tabs)."""
+    key = (str(robot.urdf_path), lite)
+    with _load_lock:
+        urdf = _urdf_cache.get(key)
+        if urdf is None:
+            urdf = yourdfpy.URDF.load(
+                str(robot.urdf_path),
+                build_scene_graph=True,
+                load_meshes=True,
+                build_collision_scene_graph=False,
+                load_collision_meshes=False,
+                filename_handler=lambda fname: robot.resolve_mesh(fname),
+            )
+            if lite and urdf.scene is not None:
+                extent = float(np.max(urdf.scene.extents)) if len(urdf.scene.geometry) else 1.0
+                cell = max(extent / LITE_CELLS, 1e-4)
+                for name, mesh in list(urdf.scene.geometry.items()):
+                    if isinstance(mesh, trimesh.Trimesh):
+                        urdf.scene.geometry[name] = _cluster(mesh, cell)
+            _urdf_cache[key] = urdf
+        return urdf
+
+
+def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    return viser.transforms.SO3.from_matrix(R).wxyz
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+@dataclass
+class _JointPose:
+    """How one URDF joint frame moves: T_parent_child = origin * motion(q)."""
+
+    frame: viser.SceneNodeHandle
+    kind: str  # "revolute" | "prismatic" | "fixed"
+    q_index: int | None  # index into the lab's joint vector (None: fixed or locked)
+    q_fixed: float  # value for locked joints (and mimic offsets)
+    multiplier: float
+    origin_wxyz: np.ndarray  # (4,)
+    origin_pos: np.ndarray  # (3,)
+    origin_R: np.ndarray  # (3, 3)
+    axis: np.ndarray  # (3,) unit
+
+    def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        angle = self.q_fixed if self.q_index is None else self.multiplier * float(q[self.q_index]) + self.q_fixed
+        if self.kind == "revolute":
+            h = 0.5 * angle
+            turn = np.concatenate([[math.cos(h)], math.sin(h) * self.axis])
+            return _quat_mul(self.origin_wxyz, turn), self.origin_pos
+        if self.kind == "prismatic":
+            return self.origin_wxyz, self.origin_pos + self.origin_R @ (self.axis * angle)
+        return self.origin_wxyz, self.origin_pos
+
+
+class _UrdfPoser:
+    """Sets the joint frames of one ViserUrdf from the lab's joint vector."""
+
+    def __init__(self, vis: ViserUrdf, urdf: yourdfpy.URDF, robot: Robot) -> None:
+        frames = getattr(vis, "_joint_frames", None)
+        joints = getattr(vis, "_joint_map_values", None)
+        self._vis, self._urdf = vis, urdf
+        self._fallback = frames is None or joints is None or len(frames) != len(joints)
+        self._moving: list[_JointPose] = []
+        self._all: list[_JointPose] = []
+        names = robot.joint_names
+        if self._fallback:
+            self._cfg_names = list(urdf.actuated_joint_names)
+            return
+        for frame, joint in zip(frames, joints):
+            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+            kind = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}.get(joint.type, "fixed")
+            source, mult, offset = joint.name, 1.0, 0.0
+            if joint.mimic is not None:
+                source, mult, offset = joint.mimic.joint, joint.mimic.multiplier, joint.mimic.offset
+            q_index = names.index(source) if source in names else None
+            q_fixed = offset
+            if q_index is None and kind != "fixed":
+                q_fixed = mult * robot.locked.get(source, 0.0) + offset  # a locked joint
+                mult = 0.0
+            axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], dtype=float)
+            axis = axis / (np.linalg.norm(axis) or 1.0)
+            jp = _JointPose(frame, kind, q_index, q_fixed, mult, _quat_from_matrix(origin[:3, :3]),
+                            origin[:3, 3].copy(), origin[:3, :3].copy(), axis)
+            self._all.append(jp)
+            if kind != "fixed" and q_index is not None:
+                self._moving.append(jp)
+
+    def set_all(self, q: np.ndarray) -> None:
+        if self._fallback:
+            return self._set_cfg(q)
+        for jp in self._all:
+            jp.frame.wxyz, jp.frame.position = jp.pose(q)
+
+    def set(self, q: np.ndarray) -> None:
+        if self._fallback:
+            return self._set_cfg(q)
+        for jp in self._moving:
+            wxyz, pos = jp.pose(q)
+            jp.frame.wxyz = wxyz
+            if jp.kind == "prismatic":
+                jp.frame.position = pos
+
+    def _set_cfg(self, q: np.ndarray) -> None:  # pragma: no cover - only if ViserUrdf changes
+        self._vis.update_cfg(np.asarray(q, dtype=float)[: len(self._cfg_names)])
+
+
+class RobotView:
+    """The robot, its ghost at q_d and (several joints) the end-effector trail, in one tab."""
+
+    def __init__(self, client: viser.ClientHandle, robot: Robot, lite: bool = False, prefix: str = "/lab") -> None:
+        self.client, self.robot, self.prefix = client, robot, prefix
+        urdf = load_urdf(robot, lite)
+        scene = client.scene
+        self.root = scene.add_frame(f"{prefix}/robot", show_axes=False)
+        self.ghost_root = scene.add_frame(f"{prefix}/ghost", show_axes=False)
+        with _load_lock:  # ViserUrdf reads the shared URDF's scene graph
+            self._vis = ViserUrdf(client, urdf, root_node_name=f"{prefix}/robot")
+            self._ghost = ViserUrdf(client, urdf, root_node_name=f"{prefix}/ghost",
+                                    mesh_color_override=GHOST_RGBA)
+        self._pose = _UrdfPoser(self._vis, urdf, robot)
+        self._ghost_pose = _UrdfPoser(self._ghost, urdf, robot)
+        q0 = np.asarray(robot.q_home, dtype=float)
+        self._pose.set_all(q0)
+        self._ghost_pose.set_all(q0)
+        self._last_q_des: np.ndarray | None = None
+        # the end-effector trail (several joints): pinocchio FK on our own data
+        self.multi = robot.nv > 1
+        self._data = robot.model.createData()
+        self._ee = robot.model.getFrameId(robot.ee_frame)
+        self._trail: deque[np.ndarray] = deque(maxlen=TRAIL_POINTS)
+        self._trail_handle = None
+        self._trail_drawn = 0
+        self._run_id: int | None = None
+        bounds = urdf.scene.bounds if urdf.scene is not None and len(urdf.scene.geometry) else np.array([[-0.5] * 3, [0.5] * 3])
+        self.bounds = np.asarray(bounds, dtype=float)
+        self._floor = scene.add_grid(f"{prefix}/grid", width=4.0, height=4.0, cell_size=0.1, section_size=0.5,
+                                     position=(0.0, 0.0, float(min(self.bounds[0, 2], 0.0)) - 1e-3))
+
+    def place_camera(self) -> None:
+        """Look at the robot from the front (-y), a little from above."""
+        lo, hi = self.bounds
+        reach = self._reach()
+        center = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
+        if not self.multi:
+            center = np.array([0.0, 0.0, 0.0])
+        size = max(reach, 0.3)
+        pos = center + size * np.array([0.9, -2.6, 1.1]) * (0.7 if self.multi else 0.75)
+        cam = self.client.camera
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.position = tuple(pos)
+        cam.look_at = tuple(center)
+
+    def _reach(self) -> float:
+        lo, hi = self.bounds
+        return float(np.max(np.maximum(np.abs(lo), np.abs(hi))))
+
+    def show(self, q: np.ndarray, q_des: np.ndarray, run_id: int, moving: bool) -> None:
+        """Draw the robot at q and the ghost at q_d; extend the trail while the run moves."""
+        q = np.asarray(q, dtype=float)
+        if not np.all(np.isfinite(q)):
+            return  # keep the last sane pose
+        self._pose.set(q)
+        q_des = np.asarray(q_des, dtype=float)
+        if self._last_q_des is None or not np.allclose(q_des, self._last_q_des, atol=1e-6):
+            if np.all(np.isfinite(q_des)):
+                self._ghost_pose.set(q_des)
+                self._last_q_des = q_des.copy()
+        if self.multi:
+            if run_id != self._run_id:
+                self._trail.clear()
+                self._run_id = run_id
+            if moving or not self._trail:
+                pin.framesForwardKinematics(self.robot.model, self._data, q)
+                self._trail.append(self._data.oMf[self._ee].translation.copy())
+
+    def draw_trail(self) -> None:
+        """Send the trail (a few times a second: it is the heaviest message)."""
+        if not self.multi or len(self._trail) == self._trail_drawn:
+            return
+        self._trail_drawn = len(self._trail)
+        if len(self._trail) < 2:
+            if self._trail_handle is not None:
+                self._trail_handle.remove()
+                self._trail_handle = None
+            return
+        pts = np.asarray(self._trail, dtype=np.float32)
+        segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (N-1, 2, 3)
+        colors = np.broadcast_to(np.array(TRAIL_RGB, np.uint8), segments.shape).copy()
+        # one new node per update: points and colours always arrive together
+        self._trail_handle = self.client.scene.add_line_segments(
+            f"{self.prefix}/trail", segments, colors, thickness=3.0, thickness_units="screen")
+
+    def clear_trail(self) -> None:
+        self._trail.clear()
+        self._trail_drawn = -1
+
+    @property
+    def robot_visible(self) -> bool:
+        return self.root.visible
+
+    @robot_visible.setter
+    def robot_visible(self, visible: bool) -> None:
+        self.root.visible = visible
+        self.ghost_root.visible = visible
+
+    def remove(self) -> None:
+        # removing a frame removes everything under it (ViserUrdf's frames and meshes)
+        for handle in (self._trail_handle, self._floor, self.root, self.ghost_root):
+            if handle is not None:
+                handle.remove()
