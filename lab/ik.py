@@ -34,6 +34,7 @@ TOL = 1e-9  # |log(X_sd^-1 T(theta))| at which IK has converged [rad, m mixed]
 MAX_ITER = 100  # Newton iterations for a cold start
 MAX_ITER_STEP = 10  # Newton iterations per servo cycle (warm start; 0-1 are typical)
 MAX_STEP = 0.5  # [rad] largest Newton step (norm): far from the solution, walk, don't jump
+STALL = 1e-9  # [rad] a Newton step this short: no better solution nearby
 LM_DAMPING = 1e-3  # Levenberg-Marquardt damping of the Newton step, times |error|^2
 DAMPING = 1e-6  # relative damping of J_b^+: l = DAMPING * w_max of J_b J_b^T
 SINGULARITY_SIGMA = 0.02  # sigma_min(J_b) below this: "near a singularity" notice
@@ -72,6 +73,8 @@ def solve_ik(model: pin.Model, data: pin.Data, fid: int, X_sd: pin.SE3, q_guess:
             break
         dq = -(Je.T @ y)
         n = float(math.sqrt(dq @ dq))
+        if n < STALL:  # a least-squares minimum short of the target (out of reach)
+            break
         if n > MAX_STEP:
             dq *= MAX_STEP / n
         q += dq
@@ -170,7 +173,11 @@ class IKReference:
         else:
             h = t - self._t_prev
             guess = self._q + h * self._qdot + (0.5 * h * h) * self._qddot
-        sol = solve_ik(m, d, fid, X_sd, guess, max_iter=MAX_ITER if self._t_prev is None else MAX_ITER_STEP)
+        if self._t_prev is None:
+            iters = MAX_ITER
+        else:  # out of reach, Newton only creeps along the arm's limit: one step a cycle
+            iters = MAX_ITER_STEP if self._converged else 1
+        sol = solve_ik(m, d, fid, X_sd, guess, max_iter=iters)
         q = sol.q
         J = pin.getFrameJacobian(m, d, fid, pin.LOCAL)  # J_b at q (the solve left it in data)
         Jpinv, self._sigma_min = damped_pinv(J)
