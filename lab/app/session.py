@@ -208,6 +208,7 @@ class Session:
         self.analysis = Analysis(0)
         self.stats = RealTimeStats()
         self.gain_latencies: deque[float] = deque(maxlen=1000)  # [s] set_gains -> first step with it
+        self.gain_applied_at: deque[float] = deque(maxlen=1000)  # perf_counter of those first steps
         self._gain_request: float | None = None
         self._force_step = False
         self._dirty = True
@@ -463,7 +464,9 @@ class Session:
             if not sim.step():
                 break
             if self._gain_request is not None:
-                self.gain_latencies.append(time.perf_counter() - self._gain_request)
+                now = time.perf_counter()
+                self.gain_latencies.append(now - self._gain_request)
+                self.gain_applied_at.append(now)
                 self._gain_request = None
         self._force_step = False
 
