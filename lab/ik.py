@@ -164,8 +164,10 @@ class IKReference:
     # --- the reference ----------------------------------------------------------------
 
     def __call__(self, t: float) -> Reference:
-        if self._last is not None and t == self._t_prev:
-            return self._last
+        if self._last is not None and (t == self._t_prev or (not self.moving and self._converged)):
+            return self._last  # the same cycle again, or a fixed target already solved
+        if self._t_prev is not None and t < self._t_prev:
+            self.reset()  # time went back (the simulation was reset): start from the first solution
         m, d, fid = self.model, self.data, self.fid
         X_sd, V_d, Vdot_d = self.se3_ref(t)
         if self._t_prev is None:

@@ -479,6 +479,8 @@ def test_ik_reference_is_consistent_with_its_own_derivatives(ur5):
     for k in (0, 400, 800, 1500):
         assert np.allclose(fk(ur5, q[k]).homogeneous, se3_ref(k * DT).X.homogeneous, atol=1e-8)
     assert np.allclose(ref.q, q[-1], atol=1e-8)  # `q`: where the motion ends
+    again = ref(0.0)  # time going back (Simulation.reset): the same start, not a jump
+    assert np.allclose(again.q, q[0]) and np.allclose(ref(0.5).q, q[500], atol=1e-9)
 
 
 # --- out of reach and singular: a notice, never NaN ----------------------------------------
