@@ -107,7 +107,6 @@ class IKReference:
         q_init = np.asarray(q_init, dtype=float).reshape(model.nq)
         if not np.all(np.isfinite(q_init)):
             raise ConfigError("initial.q: must be finite [rad]")
-        self._q_init = q_init.copy()
         self._set_reference(se3_ref, q_init)
 
     # --- settings -------------------------------------------------------------------
@@ -170,14 +169,12 @@ class IKReference:
             self.reset()  # time went back (the simulation was reset): start from the first solution
         m, d, fid = self.model, self.data, self.fid
         X_sd, V_d, Vdot_d = self.se3_ref(t)
-        if self._t_prev is None:
-            guess = self._q
-        else:
+        if self._t_prev is None:  # first cycle: from the solution found at construction
+            guess, iters = self._q, MAX_ITER
+        else:  # warm start: last solution extrapolated over the servo period
             h = t - self._t_prev
             guess = self._q + h * self._qdot + (0.5 * h * h) * self._qddot
-        if self._t_prev is None:
-            iters = MAX_ITER
-        else:  # out of reach, Newton only creeps along the arm's limit: one step a cycle
+            # out of reach, Newton only creeps along the arm's limit: one step a cycle
             iters = MAX_ITER_STEP if self._converged else 1
         sol = solve_ik(m, d, fid, X_sd, guess, max_iter=iters)
         q = sol.q

@@ -210,6 +210,12 @@ class Circle:
         self.duration = self.ramp + (1.0 if turns is None else float(turns)) / float(frequency)
         self._RT = self.R.T.copy()
 
+    @classmethod
+    def through_start(cls, X_start: pin.SE3, radius: float, normal=(0.0, 0.0, 1.0), **kw) -> Circle:
+        """The circle that starts (phase 0) at X_start's position, with X_start's orientation."""
+        probe = cls(np.zeros(3), radius, X_start.rotation, normal, **kw)
+        return cls(X_start.translation - radius * probe.u, radius, X_start.rotation, normal, **kw)
+
     @property
     def X_end(self) -> pin.SE3:
         return self(self.duration).X
@@ -247,6 +253,34 @@ class Circle:
         V[3:] = self._RT @ pd
         Vdot[3:] = self._RT @ pdd
         return SE3Reference(pin.SE3(self.R, p), V, Vdot)
+
+
+SE3_REFERENCE_TYPES = ("se3_fixed", "se3_screw", "se3_circle")
+
+
+def build_reference(kind: str, X_start: pin.SE3, *, position=None, rpy=None, T: float = 2.0, t0: float = 0.0,
+                    radius: float = 0.1, normal=(0.0, 0.0, 1.0), frequency: float = 0.25, ramp: float = 0.5,
+                    center=None) -> FixedTarget | ScrewMotion | Circle:
+    """An SE(3) reference from lesson fields; X_start is the hand's pose at the initial q.
+
+    se3_fixed: hold (position, rpy); se3_screw: a screw motion from X_start to (position, rpy)
+    over T from t0; se3_circle: a circle of `radius` about `normal` at `frequency`, through
+    the start position unless `center` is given. rpy defaults to X_start's orientation.
+    """
+    if kind not in SE3_REFERENCE_TYPES:
+        raise ConfigError(f"reference.type: allowed {', '.join(SE3_REFERENCE_TYPES)}; got {kind!r}")
+    R = X_start.rotation if rpy is None else pose(np.zeros(3), rpy).rotation
+    if kind == "se3_circle":
+        if center is None:
+            return Circle.through_start(pin.SE3(R, X_start.translation), radius, normal, frequency=frequency,
+                                        ramp=ramp)
+        return Circle(center, radius, R, normal, frequency=frequency, ramp=ramp)
+    if position is None:
+        raise ConfigError(f"reference.position: a {kind} reference needs a target position [m]")
+    target = pin.SE3(R, pose(position).translation)
+    if kind == "se3_fixed":
+        return FixedTarget(target)
+    return ScrewMotion(X_start, target, T, t0)
 
 
 # --- kinematics of a model ---------------------------------------------------------------

@@ -17,7 +17,7 @@ from lab import se3
 from lab.controllers.base import Sensed
 from lab.controllers.computed_torque import ComputedTorque
 from lab.controllers.task_space import TaskSpace, feedforward
-from lab.exceptions import InvalidGain
+from lab.exceptions import ConfigError, InvalidGain
 from lab.ik import IKReference, damped_pinv, solve_ik
 from lab.model import ModelError, controller_model
 from lab.plant import Plant
@@ -224,6 +224,19 @@ def test_circle_stays_on_its_circle_with_fixed_orientation():
     assert np.allclose(ref(0.0).V, 0)  # the ramp starts from rest
     speed = np.linalg.norm(ref(2.0).V)
     assert speed == pytest.approx(2 * np.pi * 0.5 * 0.12)
+
+
+def test_references_from_lesson_fields():
+    X0 = random_pose(RNG)
+    screw = se3.build_reference("se3_screw", X0, position=[0.4, 0.2, 0.3], rpy=[np.pi, 0.0, 0.5], T=1.0)
+    assert np.allclose(screw(0.0).X.homogeneous, X0.homogeneous)
+    assert np.allclose(screw(1.0).X.homogeneous, se3.pose([0.4, 0.2, 0.3], [np.pi, 0.0, 0.5]).homogeneous)
+    fixed = se3.build_reference("se3_fixed", X0, position=[0.4, 0.2, 0.3])
+    assert np.allclose(fixed(3.0).X.rotation, X0.rotation) and fixed.moving is False
+    circle = se3.build_reference("se3_circle", X0, radius=0.05, normal=[1.0, 0.0, 0.0])
+    assert np.allclose(circle(0.0).X.homogeneous, X0.homogeneous)  # through the start, its orientation
+    with pytest.raises(ConfigError, match="reference.position"):
+        se3.build_reference("se3_screw", X0)
 
 
 # --- kinematics and the task-space mass matrix ----------------------------------------------
