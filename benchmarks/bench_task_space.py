@@ -141,7 +141,7 @@ def main() -> None:
 
     print("\nSuggested `task-space` preset: kp 100, kd 20, screw motion over 2 s to", PRESET["target_position"],
           "rpy", [round(x, 3) for x in PRESET["target_rpy"]], "then hold; 4 s; UR5 torque limits")
-    print(f"  {'case':34s} {'pos final':>10s} {'pos rms':>9s} {'pos max*':>9s} {'rot final':>10s} {'rot rms':>9s}"
+    print(f"  {'case':44s} {'pos final':>10s} {'pos rms':>9s} {'pos max*':>9s} {'rot final':>10s} {'rot rms':>9s}"
           f" {'|tau|max':>9s} {'sat':>5s}")
     cases = [
         ("screw", "exact", ModelError(), 0.0),
@@ -156,7 +156,7 @@ def main() -> None:
             err, diverged, tau_max, sat = accuracy(robot, option, se3_ref, q0, me, ki)
             name = f"{ref_name}, {label}, {'task_space' if option == 'task_space' else 'IK + CT'}"
             flag = " DIVERGED" if diverged else ""
-            print(f"  {name:34s} {err.position_final * 1e3:7.3f} mm {err.position_rms * 1e3:6.3f} mm"
+            print(f"  {name:44s} {err.position_final * 1e3:7.3f} mm {err.position_rms * 1e3:6.3f} mm"
                   f" {err.position_max * 1e3:6.3f} mm {err.rotation_final:10.2e} {err.rotation_rms:9.2e}"
                   f" {tau_max:9.1f} {sat:5.2f}{flag}")
     print("  * pos max over the whole run; the circle keeps turning to the end, so its 'final' is a tracking error")
