@@ -31,13 +31,16 @@ def step_metrics(t: np.ndarray, e: np.ndarray) -> tuple[float | None, float | No
         if abs(e0) < MIN_STEP:
             continue
         y = 1.0 - e[:, j] / e0
-        info = control.step_info(y, t, SettlingTimeThreshold=SETTLING_THRESHOLD)
-        overshoots.append(info["Overshoot"] / 100.0)
-        st = info["SettlingTime"]
-        settlings.append(float(st) if np.isfinite(st) else math.nan)
+        if abs(y[-1]) < 1e-9:  # never moved towards the target: no step response to measure
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            info = control.step_info(y, t, SettlingTimeThreshold=SETTLING_THRESHOLD)
+        overshoots.append(float(info["Overshoot"]) / 100.0)
+        settlings.append(float(info["SettlingTime"]))
     if not overshoots:
         return None, None
-    return float(max(overshoots)), float(max(settlings))
+    worst_os, worst_st = max(overshoots), max(settlings)
+    return (worst_os if math.isfinite(worst_os) else None), (worst_st if math.isfinite(worst_st) else None)
 
 
 def lyapunov(log, kp, dynamics) -> np.ndarray | None:
