@@ -111,8 +111,8 @@ def theory(built: Built) -> dict[str, Any]:
         M, b = dyn.M, dyn.b
     kp, kd, ki = float(c.kp), float(c.kd), float(getattr(c, "ki", 0.0))
     so = analysis.pd_error_dynamics(M, b, kp, kd)
-    out["zeta"], out["omega_n"] = so.zeta, so.omega_n
-    if kp > 0:
+    if kp > 0:  # without a spring there is no natural frequency or damping ratio
+        out["zeta"], out["omega_n"] = so.zeta, so.omega_n
         out["predicted_overshoot"] = analysis.predicted_overshoot(so.zeta)
         out["predicted_settling_time"] = analysis.predicted_settling_time(so.zeta, so.omega_n)
         lin = analysis.linear_step_metrics(M, b, kp, kd)
@@ -171,7 +171,8 @@ def run_one(lesson: Lesson, variant: str = "base") -> RunResult:
     target = lesson.variant(variant)
     built = build(target)
     built.sim.run(target.duration)
-    return RunResult(target, variant, built.sim.log, {"lesson": lesson.id, "variant": variant} | metrics_of(built))
+    metrics = _clean({"lesson": lesson.id, "variant": variant} | metrics_of(built))
+    return RunResult(target, variant, built.sim.log, metrics)
 
 
 def run_all(lesson: Lesson) -> dict[str, RunResult]:

@@ -48,7 +48,7 @@ def test_random_settings_never_escape(robot, ctrl, kp, ki, kd, mass, com, fricti
     result = run_one(lesson)
     out = to_json(lesson, {"base": result})
     json.dumps(out, allow_nan=False)  # no NaN or inf reaches the output
-    assert _finite_or_none(out)
+    assert _finite_or_none(out) and _finite_or_none(result.metrics)
     if out["diverged"]:
         assert out["t_diverged"] is not None and 0 <= out["t_diverged"] <= 0.3 + dt
     else:
