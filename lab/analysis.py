@@ -54,12 +54,18 @@ def error_transfer_function(M: float, b: float, kp: float, kd: float) -> control
     return control.tf([kp], [M, b + kd, kp])
 
 
-def linear_step_metrics(M: float, b: float, kp: float, kd: float) -> dict[str, float]:
-    """Overshoot (fraction) and exact 2 % settling time of the linear PD error response."""
-    info = control.step_info(
-        error_transfer_function(M, b, kp, kd), SettlingTimeThreshold=SETTLING_THRESHOLD
-    )
-    return {"overshoot": info["Overshoot"] / 100.0, "settling_time": info["SettlingTime"]}
+def linear_step_metrics(M: float, b: float, kp: float, kd: float) -> dict[str, float | None]:
+    """Overshoot (fraction) and exact 2 % settling time of the linear PD error response.
+
+    None where python-control cannot resolve the response (a vanishing Kp, say).
+    """
+    try:
+        with np.errstate(all="ignore"):
+            info = control.step_info(error_transfer_function(M, b, kp, kd), SettlingTimeThreshold=SETTLING_THRESHOLD)
+    except (IndexError, ValueError, ZeroDivisionError):
+        return {"overshoot": None, "settling_time": None}
+    os_, st = float(info["Overshoot"]) / 100.0, float(info["SettlingTime"])
+    return {"overshoot": os_ if math.isfinite(os_) else None, "settling_time": st if math.isfinite(st) else None}
 
 
 def pd_gravity_offset(kp: float, gravity_torque: Callable[[float], float], theta_d: float) -> float | None:
