@@ -37,10 +37,10 @@ from lab.runner import theory
 if TYPE_CHECKING:
     from lab.app.server import LabServer
 
-PLOT_PERIOD = 1.0 / 6.0  # [s] live plots
+PLOT_PERIOD = 0.25  # [s] live plots (each update re-sends every curve: keep the classroom WiFi free)
 METRICS_PERIOD = 0.5  # [s] measured numbers (step_info on the whole log)
 STATUS_PERIOD = 0.2  # [s] the status line
-TRAIL_PERIOD = 0.1  # [s] the end-effector trail
+TRAIL_PERIOD = 0.25  # [s] the end-effector trail
 PLOT_HEIGHT = 170  # [px]
 MODEL_ERROR_RANGE = (-0.9, 2.0)
 FRICTION_ERROR_RANGE = (-1.0, 5.0)
@@ -139,7 +139,7 @@ class TabApp:
         self._overlays: list[plots.Overlay] = []
         self._lyap: plots.LyapunovCache | None = None
         self._grid: plots.TimeGrid | None = None
-        self.session = Session(lesson, jobs=server.jobs, on_tick=self._on_tick)
+        self.session = Session(lesson, jobs=server.jobs, runs=server.runs, on_tick=self._on_tick)
         with self.lock:
             self._build_static(lesson)
             self._build_lesson(lesson)
@@ -287,8 +287,9 @@ class TabApp:
         self.controls = None
 
     def _new_grid(self, lesson: Lesson) -> None:
-        self._grid = plots.TimeGrid(lesson.duration, lesson.dt)
         robot = load_robot(lesson.robot)
+        points = plots.MAX_POINTS if robot.nv == 1 else plots.MAX_POINTS_MULTI
+        self._grid = plots.TimeGrid(lesson.duration, lesson.dt, points)
         model = robot.model
         data = model.createData()
         scalar_M = None

@@ -14,7 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-MAX_POINTS = 500  # samples per live curve: enough for the eye, small to send at 6 Hz
+MAX_POINTS = 250  # samples per live curve: enough for the eye, small to send at 4 Hz
+MAX_POINTS_MULTI = 150  # the same with several joints (a UR5 plot has 6 to 10 curves)
 JOINT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 VARIANT_COLORS = ("#7f7f7f", "#bcbd22", "#e377c2", "#17becf", "#8c564b", "#9467bd")
 LIMIT_COLOR = "#d62728"
@@ -32,6 +33,7 @@ class TimeGrid:
     """Sample indices of the servo log shown in the plots: every `stride`-th cycle."""
 
     def __init__(self, duration: float, dt: float, points: int = MAX_POINTS) -> None:
+        """`points`: samples on the grid (fewer for many joints: every curve is resent each update)."""
         n_total = int(round(duration / dt))  # the run logs n_total + 1 samples
         self.stride = max(1, math.ceil((n_total + 1) / points))
         self.idx = np.arange(0, n_total + 1, self.stride)  # (P,)

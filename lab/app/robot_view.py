@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -28,8 +29,10 @@ from viser.extras import ViserUrdf
 from lab.robots import Robot
 
 GHOST_RGBA = (0.2, 0.75, 0.35, 0.3)  # the desired configuration q_d
+GHOST_PERIOD = 1.0 / 15.0  # [s] the ghost follows a moving q_d at 15 Hz (the robot: every frame)
 TRAIL_RGB = (230, 90, 20)
-TRAIL_POINTS = 1200  # end-effector positions kept (30 Hz: 40 s before thinning)
+TRAIL_POINTS = 600  # end-effector positions kept (sampled at 15 Hz: the last 40 s)
+TRAIL_SAMPLE_PERIOD = 1.0 / 15.0  # [s]
 LITE_CELLS = 60  # vertex-clustering grid: cells along the robot's largest extent
 
 _load_lock = threading.Lock()
@@ -209,6 +212,8 @@ class RobotView:
         self._pose.set_all(q0)
         self._ghost_pose.set_all(q0)
         self._last_q_des: np.ndarray | None = None
+        self._ghost_due = 0.0
+        self._trail_due = 0.0
         # the end-effector trail (several joints): pinocchio FK on our own data
         self.multi = robot.nv > 1
         self._data = robot.model.createData()
@@ -247,17 +252,20 @@ class RobotView:
             return  # keep the last sane pose
         self._pose.set(q)
         q_des = np.asarray(q_des, dtype=float)
-        if self._last_q_des is None or not np.allclose(q_des, self._last_q_des, atol=1e-6):
+        now = time.perf_counter()
+        if self._last_q_des is None or (now >= self._ghost_due and not np.allclose(q_des, self._last_q_des, atol=1e-6)):
             if np.all(np.isfinite(q_des)):
                 self._ghost_pose.set(q_des)
                 self._last_q_des = q_des.copy()
+                self._ghost_due = now + GHOST_PERIOD
         if self.multi:
             if run_id != self._run_id:
                 self._trail.clear()
                 self._run_id = run_id
-            if moving or not self._trail:
+            if (moving and now >= self._trail_due) or not self._trail:
                 pin.framesForwardKinematics(self.robot.model, self._data, q)
                 self._trail.append(self._data.oMf[self._ee].translation.copy())
+                self._trail_due = now + TRAIL_SAMPLE_PERIOD
 
     def draw_trail(self) -> None:
         """Send the trail (a few times a second: it is the heaviest message)."""
@@ -269,12 +277,11 @@ class RobotView:
                 self._trail_handle.remove()
                 self._trail_handle = None
             return
-        pts = np.asarray(self._trail, dtype=np.float32)
-        segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (N-1, 2, 3)
-        colors = np.broadcast_to(np.array(TRAIL_RGB, np.uint8), segments.shape).copy()
-        # one new node per update: points and colours always arrive together
-        self._trail_handle = self.client.scene.add_line_segments(
-            f"{self.prefix}/trail", segments, colors, thickness=3.0, thickness_units="screen")
+        pts = np.asarray(self._trail, dtype=np.float64)  # (N, 3)
+        # one polyline node, replaced on each update (12 bytes a point: cheap to resend)
+        self._trail_handle = self.client.scene.add_spline_catmull_rom(
+            f"{self.prefix}/trail", pts, curve_type="centripetal", tension=0.0, thickness=3.0,
+            thickness_units="screen", color=TRAIL_RGB, segments=max(1, len(pts) - 1))
 
     def clear_trail(self) -> None:
         self._trail.clear()

@@ -11,10 +11,12 @@ and simplifies meshes, for laptops without a GPU and for the browser tests.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import sys
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
 import viser
@@ -24,7 +26,13 @@ from lab.exceptions import LessonError
 from lab.lessons import Lesson, list_lessons, load_lesson
 
 BRAND = (31, 119, 180)
-ANALYSIS_WORKERS = 2  # variants and theory for all tabs: bounded, so thirty tabs cannot starve the sims
+SWITCH_INTERVAL = 0.001  # [s] GIL switch interval of the server process
+ANALYSIS_WORKERS = 2  # threads that schedule every tab's analysis (theory, root locus, variants)
+
+
+def run_workers() -> int:
+    """Processes for the variants' headless runs: the cores the server's own GIL leaves free."""
+    return max(1, (os.cpu_count() or 2) - 1)
 
 
 class LabServer:
@@ -51,7 +59,13 @@ class LabServer:
             raise LessonError(f"--lessons-dir: no lesson presets (*.toml) in {where}")
         self.first_lesson = first
         self.lite = lite
+        # every tab's simulation thread, the drawing and viser's event loop share one GIL:
+        # hand it over every 1 ms (default 5 ms) so a slider event waits less for it
+        sys.setswitchinterval(SWITCH_INTERVAL)
         self.jobs = ThreadPoolExecutor(ANALYSIS_WORKERS, thread_name_prefix="lab-analysis")
+        # variants run in other processes: a UR5 variant is ~0.2 s of CPU, and in this
+        # process it would hold the GIL that every tab's simulation thread needs
+        self.runs = ProcessPoolExecutor(run_workers(), mp_context=multiprocessing.get_context("spawn"))
         self.tabs: dict[int, TabApp] = {}
         self._tabs_lock = threading.Lock()
         self.requested_port = port
@@ -117,6 +131,7 @@ class LabServer:
             tab.close()
         self.viser.stop()
         self.jobs.shutdown(wait=False, cancel_futures=True)
+        self.runs.shutdown(wait=False, cancel_futures=True)
 
 
 def serve(lesson: str | None = None, host: str = "127.0.0.1", port: int = 8080,

@@ -187,6 +187,7 @@ class Session:
         lesson: Lesson,
         *,
         jobs: Executor | None = None,
+        runs: Executor | None = None,
         on_tick: Callable[["Session"], None] | None = None,
         analysis: bool = True,
         tick: float = TICK,
@@ -195,6 +196,7 @@ class Session:
         self._cond = threading.Condition(self.lock)
         self._own_jobs = jobs is None
         self._jobs = jobs if jobs is not None else ThreadPoolExecutor(1, thread_name_prefix="lab-analysis")
+        self._runs = runs  # where the variants run (a process pool keeps them off this GIL)
         self.on_tick = on_tick
         self.tick = float(tick)
         self._analysis_enabled = analysis
@@ -448,8 +450,10 @@ class Session:
         steps = min(want, max_steps, n_total + 1 - sim.k)
         t_before = sim.t
         self._step_locked(steps)
-        self.stats.sim_advanced += (sim.t - t_before) / self.speed
-        self.stats.wall_running += now - self._last_tick
+        advanced = (sim.t - t_before) / self.speed
+        self.stats.sim_advanced += advanced
+        # the tick that reaches the end of the run counts only the wall time it needed
+        self.stats.wall_running += advanced if sim.k > n_total else now - self._last_tick
         self._last_tick = now
         lag = target - sim.t
         if lag > MAX_LAG * self.speed and self.state == RUNNING:
@@ -553,10 +557,14 @@ class Session:
             if self._closed or gen != self._analysis_gen:
                 return
             try:
-                result = run_one(lesson, name)
+                result = self._runs.submit(run_one, lesson, name).result() if self._runs else run_one(lesson, name)
                 err = None
             except LabError as exc:
                 result, err = None, str(exc)
+            except RuntimeError as exc:  # the run pool is shut down: the server is stopping
+                if self._closed:
+                    return
+                result, err = None, f"{type(exc).__name__}: {exc}"
             except Exception as exc:  # a variant must never take the session down
                 result, err = None, f"{type(exc).__name__}: {exc}"
 
