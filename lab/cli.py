@@ -50,7 +50,9 @@ def _parser() -> argparse.ArgumentParser:
 def _print_metrics(lesson_id: str, name: str, m: dict) -> None:
     keys = ["diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
             "max_error", "effort", "lyapunov_max_increase", "zeta", "omega_n", "predicted_overshoot",
-            "predicted_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing"]
+            "predicted_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
+            "position_error_final", "position_error_rms", "rotation_error_final", "rotation_error_rms", "notice",
+            "diverge_hint"]
     print(f"{lesson_id} [{name}]")
     for k in keys:
         v = m.get(k)

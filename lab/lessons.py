@@ -22,15 +22,17 @@ from lab.paths import lessons_dir as default_lessons_dir
 MAX_PRESET_BYTES = 64 * 1024  # a preset is a page of text; anything larger is not one
 
 Gain = float | list[float]
-ControllerName = Literal["pd", "pid", "feedforward", "computed_torque"]
-PlotName = Literal["error", "torque", "effort", "lyapunov", "position"]
+ControllerName = Literal["pd", "pid", "feedforward", "computed_torque", "task_space"]
+PlotName = Literal["error", "torque", "effort", "lyapunov", "position", "pose_error"]
+SE3_REFERENCES = ("se3_fixed", "se3_screw", "se3_circle")
 PanelName = Literal["theory", "routh", "root_locus"]
 METRIC_NAMES = (
     "diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
     "max_error", "final_rms_error", "effort", "final_speed", "lyapunov_max_increase", "lyapunov_initial", "zeta",
     "omega_n", "predicted_overshoot", "predicted_settling_time", "linear_overshoot",
     "linear_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
-    "routh_first_column", "rhp_poles",
+    "routh_first_column", "rhp_poles", "position_error_final", "position_error_rms", "position_error_max",
+    "rotation_error_final", "rotation_error_rms", "rotation_error_max", "notice",
 )
 
 
@@ -69,6 +71,8 @@ class ControllerSpec(_Strict):
     kd: Gain = 0.0
     anti_windup: Literal["none", "clamp", "conditional"] = "none"
     e_int_max: Gain | None = None
+    damping: float | None = Field(None, gt=0.0, lt=1.0)  # task_space: relative damping of Lambda~
+    null_damping: float | None = Field(None, ge=0.0)  # task_space: damping of self-motion [1/s]
 
     _check = field_validator("kp", "ki", "kd", "e_int_max")(_gain)
 
@@ -81,7 +85,7 @@ class ModelErrorSpec(_Strict):
 
 
 class ReferenceSpec(_Strict):
-    type: Literal["setpoint", "quintic", "sinusoid"]
+    type: Literal["setpoint", "quintic", "sinusoid", "se3_fixed", "se3_screw", "se3_circle"]
     q: Gain | None = None  # set-point, or the end of a quintic move [rad]
     q0: Gain | None = None  # start of a quintic move (default: the initial q) [rad]
     T: float = Field(2.0, gt=0.0, le=600.0)  # quintic move time [s]
@@ -90,14 +94,32 @@ class ReferenceSpec(_Strict):
     amplitude: Gain = 0.0  # sinusoid amplitude [rad]
     frequency: Gain = 0.5  # sinusoid frequency [Hz]
     phase: Gain = 0.0  # sinusoid phase [rad]
+    # task space (SE(3)) references, in the space frame {s}
+    position: list[float] | None = None  # se3_fixed / se3_screw: target position [m]
+    rpy: list[float] | None = None  # target orientation, roll-pitch-yaw [rad] (default: the start's)
+    radius: float = Field(0.1, gt=0.0, le=2.0)  # se3_circle radius [m]
+    normal: list[float] = Field(default_factory=lambda: [0.0, 0.0, 1.0])  # se3_circle plane normal
+    ramp: float = Field(0.5, ge=0.0)  # se3_circle: time to come up to speed [s]
+    circle_center: list[float] | None = None  # se3_circle centre [m] (default: through the start)
 
-    _check = field_validator("q", "q0", "center", "amplitude", "frequency", "phase")(_finite)
+    _check = field_validator("q", "q0", "center", "amplitude", "frequency", "phase", "position", "rpy", "normal",
+                             "circle_center")(_finite)
 
     @model_validator(mode="after")
     def _needs_target(self):
         if self.type in ("setpoint", "quintic") and self.q is None:
             raise ValueError(f"reference.q: a {self.type} reference needs a target q [rad]")
+        if self.type in ("se3_fixed", "se3_screw") and self.position is None:
+            raise ValueError(f"reference.position: a {self.type} reference needs a target position [m]")
+        for name in ("position", "rpy", "normal", "circle_center"):
+            value = getattr(self, name)
+            if value is not None and len(value) != 3:
+                raise ValueError(f"reference.{name}: give 3 values, got {len(value)}")
         return self
+
+    @property
+    def task_space(self) -> bool:
+        return self.type in SE3_REFERENCES
 
 
 class InitialSpec(_Strict):
@@ -161,6 +183,14 @@ class Lesson(_Strict):
     expect: list[ExpectSpec] = Field(default_factory=list)
 
     _check = field_validator("torque_limit")(_finite)
+
+    @model_validator(mode="after")
+    def _controller_fits_reference(self):
+        if self.controller.type == "task_space" and not self.reference.task_space:
+            raise ValueError(
+                f"reference.type: the task_space controller needs an SE(3) reference ({', '.join(SE3_REFERENCES)}); "
+                f"got {self.reference.type!r}")
+        return self
 
     @model_validator(mode="after")
     def _variants_valid(self):

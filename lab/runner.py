@@ -14,9 +14,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from lab import analysis
+from lab import analysis, se3
 from lab.controllers import CONTROLLERS, Controller
 from lab.exceptions import LabError, LessonError
+from lab.ik import IKReference
 from lab.lessons import Lesson
 from lab.metrics import measure
 from lab.model import ModelError, controller_model
@@ -35,8 +36,9 @@ class Built:
     plant: Plant
     model: Any  # the controller's (M~, h~); None for controllers without a model
     controller: Controller
-    reference: Any
+    reference: Any  # joint-space reference (an IKReference for the IK route)
     sim: Simulation
+    se3_ref: Any = None  # the SE(3) reference of a task-space lesson
 
 
 def _vector(value, nv: int, what: str):
@@ -59,13 +61,32 @@ def make_reference(lesson: Lesson, q0: np.ndarray, nv: int, scalar: bool):
     )
 
 
-def make_controller(lesson: Lesson, robot: Robot, scalar: bool, dt: float | None = None):
+def make_se3_reference(lesson: Lesson, robot: Robot, q0: np.ndarray):
+    """The lesson's SE(3) reference, starting from the hand's pose at q0 (None in joint space)."""
+    r = lesson.reference
+    if not r.task_space:
+        return None
+    fid = robot.model.getFrameId(robot.ee_frame)
+    X0 = se3.frame_pose(robot.model, robot.model.createData(), q0, fid)
+    return se3.build_reference(r.type, X0, position=r.position, rpy=r.rpy, T=r.T, t0=r.t0, radius=r.radius,
+                               normal=r.normal, frequency=float(np.max(r.frequency)), ramp=r.ramp,
+                               center=r.circle_center)
+
+
+def make_controller(lesson: Lesson, robot: Robot, scalar: bool, dt: float | None = None, se3_ref=None):
     """(controller, its model) for the lesson's controller settings."""
     spec = lesson.controller
     cls = CONTROLLERS[spec.type]
     kwargs: dict[str, Any] = dict(kp=spec.kp, ki=spec.ki, kd=spec.kd, anti_windup=spec.anti_windup,
                                   e_int_max=spec.e_int_max)
-    if spec.anti_windup == "clamp" and spec.e_int_max is None and lesson.torque_limit is not None:
+    if spec.type == "task_space":
+        if se3_ref is None:
+            raise LessonError("reference.type: task_space needs an SE(3) reference (se3_fixed, se3_screw, se3_circle)")
+        kwargs.update(frame=robot.ee_frame, se3_ref=se3_ref)
+        for name in ("damping", "null_damping"):
+            if getattr(spec, name) is not None:
+                kwargs[name] = getattr(spec, name)
+    elif spec.anti_windup == "clamp" and spec.e_int_max is None and lesson.torque_limit is not None:
         # default clamp: the integral alone may ask for at most the torque limit
         ki = np.maximum(np.broadcast_to(np.asarray(spec.ki, dtype=float), (robot.nv,)), 1e-9)
         lim = np.broadcast_to(np.asarray(lesson.torque_limit, dtype=float), (robot.nv,))
@@ -86,11 +107,19 @@ def build(lesson: Lesson, fast: bool = True) -> Built:
     plant = Plant(robot.model, lesson.gravity, lesson.torque_limit, lesson.substeps, fast=fast)
     q0 = robot.q_home if lesson.initial.q is None else _vector(lesson.initial.q, nv, "initial.q")
     qdot0 = _vector(lesson.initial.qdot, nv, "initial.qdot")
-    controller, model = make_controller(lesson, robot, plant.scalar)
-    reference = make_reference(lesson, q0, nv, plant.scalar)
+    se3_ref = make_se3_reference(lesson, robot, q0)
+    if se3_ref is not None and plant.scalar:
+        raise LessonError(f"reference.type: an SE(3) reference needs an arm with 6 or more joints, not {robot.name}")
+    controller, model = make_controller(lesson, robot, plant.scalar, se3_ref=se3_ref)
+    if se3_ref is None:
+        reference = make_reference(lesson, q0, nv, plant.scalar)
+    elif lesson.controller.type == "task_space":
+        reference = SetPoint(q0, nv, plant.scalar)  # unused by the controller; q_des logs q0
+    else:  # the chapter's first option: SE(3) -> joint space by inverse kinematics
+        reference = IKReference(robot.model, robot.ee_frame, se3_ref, q0)
     capacity = int(lesson.duration / lesson.dt) + 2
     sim = Simulation(plant, controller, reference, lesson.dt, lesson.velocity, q0, qdot0, capacity)
-    return Built(lesson, robot, plant, model, controller, reference, sim)
+    return Built(lesson, robot, plant, model, controller, reference, sim, se3_ref)
 
 
 # --- theory ------------------------------------------------------------------------
@@ -157,8 +186,17 @@ def likely_cause(built: Built, th: dict[str, Any]) -> str:
 def metrics_of(built: Built) -> dict[str, Any]:
     """Measured metrics of the built simulation's log, with its theory numbers."""
     sim, lesson = built.sim, built.lesson
+    task_space = lesson.controller.type == "task_space"
     out = measure(sim.log, sim.status, setpoint=lesson.reference.type == "setpoint",
-                  kp=built.controller.kp, dynamics=built.plant.dyn, dt=lesson.dt)
+                  kp=0.0 if task_space else built.controller.kp, dynamics=built.plant.dyn, dt=lesson.dt)
+    if task_space:  # joint errors against a dummy q_des mean nothing: the pose errors below do
+        out.update(dict.fromkeys(["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error",
+                                  "final_rms_error"]))
+    if built.se3_ref is not None:
+        errors = se3.pose_errors(sim.log, built.se3_ref, built.robot.model, built.robot.ee_frame)
+        if errors is not None:
+            out.update(errors.as_metrics())
+        out["notice"] = getattr(built.controller, "notice", None) or getattr(built.reference, "notice", None)
     th = theory(built)
     out.update(th)
     if sim.status.diverged:

@@ -118,3 +118,15 @@ def test_console_script_runs_as_a_process():
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["lesson"] == "pd-gravity"
+
+
+def test_task_space_json_adds_pose_errors(cli):
+    out = json.loads(cli("run", "task-space", "--json", "--variant", "ik", "--set", "duration=2.5").out)
+    for key in ("position_error_final", "position_error_rms", "rotation_error_final", "rotation_error_rms"):
+        assert isinstance(out[key], float)
+    assert out["position_error_final"] < 1e-3
+
+
+def test_task_space_controller_needs_an_se3_reference(cli):
+    r = cli("run", "multi-joint", "--set", "controller.type=task_space")
+    assert r.code == 2 and "the task_space controller needs an SE(3) reference" in r.err

@@ -10,7 +10,7 @@ from lab.lessons import MAX_PRESET_BYTES, lesson_from_text, list_lessons, load_l
 
 CHAPTER_ORDER = [
     "pd-horizontal", "pd-gravity", "pid-routh", "pid-root-locus", "anti-windup", "pid-tracking",
-    "feedforward-feedback", "multi-joint", "pd-lyapunov",
+    "feedforward-feedback", "multi-joint", "pd-lyapunov", "task-space",
 ]
 
 
@@ -62,7 +62,7 @@ def test_round_trip_through_toml():
 
 
 @pytest.mark.parametrize("settings, message", [
-    ({"controller.type": "bang_bang"}, "controller.type: Input should be 'pd', 'pid', 'feedforward' or 'computed_torque'"),
+    ({"controller.type": "bang_bang"}, "controller.type: Input should be 'pd', 'pid', 'feedforward', 'computed_torque' or 'task_space'"),
     ({"controller.kpp": 3.0}, "unknown field 'controller.kpp'; allowed: type, kp, ki, kd, anti_windup, e_int_max"),
     ({"velocity": "psychic"}, "velocity: Input should be 'finite_difference' or 'true'"),
     ({"dt": 0.0}, "dt: Input should be greater than or equal to 0.00001"),
