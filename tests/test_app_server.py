@@ -268,8 +268,12 @@ def test_closing_a_tab_stops_its_thread_and_frees_memory(lab_server):
     assert wait_until(lambda: not srv.tabs, timeout=10)
     thread.join(5)
     assert not thread.is_alive()
-    gc.collect()
-    assert [r() for r in refs] == [None, None, None]
+
+    def freed() -> bool:  # an analysis job may hold the session for a moment after the tab closed
+        gc.collect()
+        return [r() for r in refs] == [None, None, None]
+
+    assert wait_until(freed, timeout=10)
     with ProbeClient(srv.url):  # and the server still serves
         assert srv.wait_for_tabs(1)
 

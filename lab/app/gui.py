@@ -25,7 +25,7 @@ import numpy as np
 import viser
 
 from lab.app import plots
-from lab.app.robot_view import RobotView
+from lab.app.robot_view import RobotView, TargetView
 from lab.app.session import COMPLETE, DIVERGED, PAUSED, RUNNING, Frame, Session
 from lab.controllers import CONTROLLERS
 from lab.controllers.base import ANTI_WINDUP
@@ -47,6 +47,9 @@ FRICTION_ERROR_RANGE = (-1.0, 5.0)
 DT_RANGE_MS = (0.2, 40.0)
 GRAVITY_RANGE = (0.0, 20.0)
 SYMBOL = {"kp": "Kp", "ki": "Ki", "kd": "Kd"}
+AXES = ({"ticks": {"show": False}}, {"size": 56, "ticks": {"show": False}})  # room for labels like -1,000
+LOCUS_AXES = ({"label": "Re(s) [1/s]", "ticks": {"show": False}},
+              {"label": "Im(s) [1/s]", "size": 60, "ticks": {"show": False}})
 DEFAULT_GAIN_TOP = {"kp": 20.0, "ki": 20.0, "kd": 10.0}
 
 
@@ -131,6 +134,9 @@ class TabApp:
         self._local = threading.local()  # .syncing: the tab itself is writing widget values
         self._closed = False
         self.robot_view: RobotView | None = None
+        self.target_view: TargetView | None = None
+        self._pose_cache: plots.PoseErrorCache | None = None
+        self._views = 0
         self.controls: LessonControls | None = None
         self.plot_handles: PlotHandles | None = None
         self._lessons: dict[str, Lesson] = {self._label(i, l): l for i, l in enumerate(server.lessons)}
@@ -220,7 +226,7 @@ class TabApp:
                                                     hint=self._gain_hint(name, spec.type))
             anti_windup = gui.add_dropdown("anti-windup", list(ANTI_WINDUP), initial_value=spec.anti_windup,
                                            hint="clamp the error integral, or freeze it while saturated")
-            if nv > 1:
+            if nv > 1 and spec.type != "task_space":  # task-space gains are per axis of the twist, not per joint
                 with gui.add_folder("Per-joint gains", expand_by_default=False):
                     for name in ("kp", "ki", "kd"):
                         values = np.broadcast_to(np.asarray(getattr(spec, name), dtype=float), (nv,))
@@ -264,18 +270,28 @@ class TabApp:
         self.plot_handles = PlotHandles(container)
         with self.analysis_tab:
             self.analysis_container = gui.add_folder(None)
+            self._analysis_order = list(dict.fromkeys([*lesson.analysis, "theory", "routh", "root_locus"]))
             with self.analysis_container:
-                self.theory_md = gui.add_markdown("", order=1)
-                self.routh_md = gui.add_markdown("", order=2, visible="routh" in lesson.analysis)
-                self.variants_md = gui.add_markdown("", order=4, visible=bool(lesson.variants))
+                self.theory_md = gui.add_markdown("", order=self._panel_order("theory"))
+                self.routh_md = gui.add_markdown("", order=self._panel_order("routh"), visible="routh" in lesson.analysis)
+                self.variants_md = gui.add_markdown("", order=10, visible=bool(lesson.variants))
         self._locus_handle = None
         self._new_grid(lesson)
         # robot (kept when the robot does not change)
         if self.robot_view is None or self.robot_view.robot.name != robot.name:
             if self.robot_view is not None:
                 self.robot_view.remove()
-            self.robot_view = RobotView(self.client, robot, lite=self.server.lite)
+            self._views += 1
+            self.robot_view = RobotView(self.client, robot, lite=self.server.lite, prefix=f"/lab{self._views}")
             self.robot_view.place_camera()
+        if self.target_view is not None:
+            self.target_view.remove()
+            self.target_view = None
+        if self.session.task_space:
+            self._views += 1
+            self.target_view = TargetView(self.client, f"/target{self._views}", self._guard_move(self._on_target_moved),
+                                          scale=0.15 if robot.nv > 1 else 0.1)
+        self.robot_view.show_ghost(spec.type != "task_space")
         self._drawn.update(version=-1, status=None, analysis=None)
         self._next = dict.fromkeys(self._next, 0.0)
 
@@ -305,7 +321,12 @@ class TabApp:
             return np.triu(M) + np.triu(M, 1).T
 
         self._lyap = plots.LyapunovCache(self._grid, mass_matrix, scalar_M)
+        self._pose_cache = plots.PoseErrorCache(self._grid, model, model.getFrameId(robot.ee_frame))
         self._overlays = []
+
+    def _panel_order(self, name: str) -> float:
+        """Analysis panels in the order the lesson lists them."""
+        return float(self._analysis_order.index(name) + 1)
 
     @staticmethod
     def _gain_hint(name: str, controller: str) -> str:
@@ -439,6 +460,20 @@ class TabApp:
             self._set_quietly(h, v)
         self._update_enabled(lesson)
 
+    def _guard_move(self, fn: Callable) -> Callable:
+        def wrapped(position, wxyz):
+            if self._closed:
+                return
+            try:
+                fn(position, wxyz)
+            except LabError as exc:
+                self._say(str(exc))
+
+        return wrapped
+
+    def _on_target_moved(self, position, wxyz) -> None:
+        self.session.set_target(position, wxyz)
+
     def _on_run_button(self, event) -> None:
         action = self.run_buttons.value
         {"Play": self.session.play, "Pause": self.session.pause, "Step": self.session.step_once,
@@ -510,6 +545,9 @@ class TabApp:
             changed = f.version != self._drawn["version"]
             if moving or changed:
                 self.robot_view.show(f.q, f.q_des, f.run_id, moving)
+                if self.target_view is not None:
+                    ref = session.se3_reference()
+                    self.target_view.show(ref(f.t).X if ref is not None else None)
             if now >= self._next["trail"] or (changed and not moving):
                 self.robot_view.draw_trail()
                 self._next["trail"] = now + TRAIL_PERIOD
@@ -524,7 +562,8 @@ class TabApp:
                 self.client.add_notification("Run diverged", f.notice, color="red", with_close_button=True)
             with session.lock:  # the analysis job adds variants while we read
                 a = session.analysis
-                a = dataclasses.replace(a, variants=dict(a.variants), variant_errors=dict(a.variant_errors))
+                a = dataclasses.replace(a, variants=dict(a.variants), variant_errors=dict(a.variant_errors),
+                                        variant_pose=dict(a.variant_pose))
                 a_id = id(session.analysis)
             a_key = (a_id, a.generation, len(a.variants), len(a.variant_errors), a.final_metrics is not None)
             analysis_changed = a_key != self._drawn["analysis"]
@@ -548,6 +587,11 @@ class TabApp:
         line = f"t = {f.t:6.3f} s of {lesson.duration:g} s · {state} · speed {f.speed:.2g}x"
         if f.notice:
             line += f"\n\n<span style='color:#c92a2a'>**{escape(f.notice)}**</span>"
+        hint = self.session.notices() if self.session.task_space else None
+        if hint:
+            line += f"\n\n<span style='color:#e8590c'>{escape(hint)}</span>"
+        if self.target_view is not None:
+            line += "\n\nDrag the gizmo to move the hand's target; Reset restores the lesson's motion."
         if self._message:
             line += f"\n\n<span style='color:#c92a2a'>{escape(self._message)}</span>"
         return line
@@ -570,6 +614,9 @@ class TabApp:
                 pd, title = plots.torque_plot(grid, f.log, nv, lesson.torque_limit), "torque tau [N m]"
             elif name == "effort":
                 pd, title = plots.effort_plot(grid, f.log, self._overlays), "cumulative effort ∫ tau^T tau dt"
+            elif name == "pose_error":
+                values = self._pose_cache.update(f.log, session.se3_reference(), f.run_id)
+                pd, title = plots.pose_error_plot(grid, values, self._overlays), "hand pose error (task space)"
             elif name == "lyapunov":
                 V = self._lyap.update(f.log, session.built.controller.kp if session.built else 0.0)
                 pd, title = plots.lyapunov_plot(grid, V), "Lyapunov V = ½ e^T Kp e + ½ qdot^T M(q) qdot [J]"
@@ -585,7 +632,7 @@ class TabApp:
                 with ph.container:
                     ph.uplots[name] = self.gui.add_uplot(
                         pd.data, pd.series, title=title, scales={"x": {"time": False}, "y": {"auto": True}},
-                        height=PLOT_HEIGHT, order=order, legend={"show": True, "live": False})
+                        axes=AXES, height=PLOT_HEIGHT, order=order, legend={"show": True, "live": False})
                 ph.keys[name] = pd.key
             else:
                 handle.data = pd.data
@@ -595,7 +642,8 @@ class TabApp:
         # overlays of the variants (for the error and effort plots)
         overlays = []
         for name, result in a.variants.items():
-            overlays.append(plots.overlay_of(name, lesson.variant_label(name), result.log, result.lesson.dt))
+            overlays.append(plots.overlay_of(name, lesson.variant_label(name), result.log, result.lesson.dt,
+                                             bool(result.metrics.get("diverged")), a.variant_pose.get(name)))
         self._overlays = overlays
         if lesson.variants:
             rows = []
@@ -622,8 +670,9 @@ class TabApp:
                 self._locus_handle.remove()
             with self.analysis_container:
                 self._locus_handle = self.gui.add_uplot(
-                    pd.data, pd.series, title="Root locus in Ki (Figure 11.14): Im(s) vs Re(s)",
-                    scales={"x": {"time": False}}, height=260, order=3, legend={"show": True, "live": False})
+                    pd.data, pd.series, title="Root locus in Ki (Figure 11.14)",
+                    scales=pd.scales, axes=LOCUS_AXES, height=300, order=self._panel_order("root_locus"),
+                    legend={"show": True, "live": False})
 
     def _draw_metrics(self, session: Session, f: Frame) -> None:
         a = session.analysis
@@ -631,7 +680,15 @@ class TabApp:
         measured = a.final_metrics if final else session.live_metrics(f)
         th = a.theory or {}
         scalar = len(f.q) == 1
-        self.theory_md.content = "**Theory vs measured**\n\n" + plots.theory_markdown(th, measured, final, scalar)
+        pid = session.lesson.controller.type in ("pid", "computed_torque") and bool(a.gains and a.gains[2] > 0)
+        if session.task_space and not final:  # the hand's pose error so far (cheap: it is on the grid)
+            measured = dict(measured)
+            vals = self._pose_cache.values[: self._pose_cache.done] if self._pose_cache else np.zeros((0, 2))
+            vals = vals[np.isfinite(vals).all(axis=1)]
+            if len(vals):
+                measured.update(position_error_final=float(vals[-1, 0]), rotation_error_final=float(vals[-1, 1]),
+                                position_error_rms=float(np.sqrt(np.mean(vals[:, 0] ** 2))))
+        self.theory_md.content = "**Theory vs measured**\n\n" + plots.theory_markdown(th, measured, final, scalar, pid)
 
     # --- for tests and the benchmark ----------------------------------------------------------
 
@@ -646,6 +703,8 @@ class TabApp:
         self.session.close()  # joins the thread: must not hold self.lock (on_tick takes it)
         with self.lock:
             self.robot_view = None
+            self.target_view = None
+            self._pose_cache = None
             self.controls = None
             self.plot_handles = None
             self._overlays = []

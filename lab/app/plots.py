@@ -22,11 +22,17 @@ LIMIT_COLOR = "#d62728"
 
 
 class PlotData(NamedTuple):
-    """What one uPlot needs: a layout key (series change -> new chart), series and data."""
+    """What one uPlot needs: a layout key (series change -> new chart), series and data.
+
+    uPlot's automatic range gives up on a series whose first value is NaN (nothing is
+    drawn): the live curves always have their t = 0 sample; the root locus, NaN almost
+    everywhere, comes with fixed `scales` instead.
+    """
 
     key: tuple
     series: tuple[dict[str, Any], ...]
     data: tuple[np.ndarray, ...]
+    scales: dict[str, Any] | None = None
 
 
 class TimeGrid:
@@ -78,11 +84,85 @@ class Overlay(NamedTuple):
     t: np.ndarray  # (m,) [s]
     e: np.ndarray  # (m, nv_variant) [rad]
     effort: np.ndarray  # (m,) cumulative effort [N^2 m^2 s]
+    diverged: bool = False
+    pose_t: np.ndarray | None = None  # (k,) [s] times of pose_err
+    pose_err: np.ndarray | None = None  # (k, 2) position [m] and rotation [rad] error of the hand
 
 
-def overlay_of(name: str, label: str, log, dt: float) -> Overlay:
+def overlay_of(name: str, label: str, log, dt: float, diverged: bool = False, pose=None) -> Overlay:
     tau = np.asarray(log.tau)
-    return Overlay(name, label, np.asarray(log.t), np.asarray(log.e), np.cumsum(np.sum(tau**2, axis=1)) * dt)
+    pose_t, pose_err = pose if pose is not None else (None, None)
+    return Overlay(name, label, np.asarray(log.t), np.asarray(log.e), np.cumsum(np.sum(tau**2, axis=1)) * dt,
+                   diverged, pose_t, pose_err)
+
+
+def _clip(y: np.ndarray, bound: float) -> np.ndarray:
+    """A diverging variant's curve is cut where it leaves +-bound (it would flatten the rest)."""
+    out = y.copy()
+    out[np.abs(out) > bound] = np.nan
+    return out
+
+
+def _bound(live: np.ndarray, overlays_y: list[tuple[bool, np.ndarray]]) -> float:
+    """The y extent worth showing: the live run and the variants that did not diverge."""
+    parts = [np.nanmax(np.abs(live)) if np.isfinite(live).any() else 0.0]
+    parts += [np.nanmax(np.abs(y)) for d, y in overlays_y if not d and np.isfinite(y).any()]
+    return 3.0 * max(max(parts), 1e-6)
+
+
+def pose_error_series(log, ref, model, frame_id: int, idx: np.ndarray, data=None) -> np.ndarray:
+    """(len(idx), 2): |p_d - p| [m] and the rotation error angle [rad] at log rows idx."""
+    import pinocchio as pin
+
+    from lab.se3 import rotation_error
+
+    data = data if data is not None else model.createData()
+    out = np.full((idx.size, 2), np.nan)
+    for i, k in enumerate(idx):
+        q = np.asarray(log.q[k], dtype=float)
+        if not np.all(np.isfinite(q)):
+            continue
+        pin.forwardKinematics(model, data, q)
+        X_sb = pin.updateFramePlacement(model, data, frame_id)
+        X_sd = ref(float(log.t[k])).X
+        out[i] = (np.linalg.norm(X_sd.translation - X_sb.translation), rotation_error(X_sb.rotation, X_sd.rotation))
+    return out
+
+
+class PoseErrorCache:
+    """The hand's pose error on the grid, computed once per sample against the target of the moment."""
+
+    def __init__(self, grid: "TimeGrid", model, frame_id: int) -> None:
+        self.grid, self.model, self.fid = grid, model, frame_id
+        self.data = model.createData()  # ours: the simulation thread has its own
+        self.values = np.full((grid.t.size, 2), np.nan)
+        self.done = 0
+        self.run_id: int | None = None
+
+    def update(self, log, ref, run_id: int) -> np.ndarray:
+        if run_id != self.run_id:
+            self.run_id, self.done = run_id, 0
+            self.values[:] = np.nan
+        m = int(np.searchsorted(self.grid.idx, log.n))
+        if ref is not None and m > self.done:
+            self.values[self.done:m] = pose_error_series(log, ref, self.model, self.fid, self.grid.idx[self.done:m],
+                                                         self.data)
+        self.done = max(self.done, m)
+        return self.values
+
+
+def pose_error_plot(grid: "TimeGrid", values: np.ndarray, overlays: list[Overlay]) -> PlotData:
+    """The hand's position error [m] and rotation error [rad]; variants' position error dashed."""
+    series = [{"label": "t [s]"}, _line("position |p_d - p| [m]", JOINT_COLORS[0], 2.0),
+              _line("rotation [rad]", JOINT_COLORS[1], 1.5)]
+    data = [grid.t, values[:, 0].copy(), values[:, 1].copy()]
+    used = [o for o in overlays if o.pose_err is not None]
+    ys = [(o.diverged, grid.resample(o.pose_t, o.pose_err[:, :1])[:, 0]) for o in used]
+    bound = _bound(values, ys)
+    for i, (o, (d, y)) in enumerate(zip(used, ys)):
+        series.append(_line(f"{o.label} (position)", VARIANT_COLORS[i % len(VARIANT_COLORS)], 1.5, (6, 4)))
+        data.append(_clip(y, bound) if d else y)
+    return PlotData(("pose_error", tuple(o.name for o in used)), tuple(series), tuple(data))
 
 
 def error_plot(grid: TimeGrid, log, nv: int, overlays: list[Overlay]) -> PlotData:
@@ -100,12 +180,16 @@ def error_plot(grid: TimeGrid, log, nv: int, overlays: list[Overlay]) -> PlotDat
     if overlays and nv > 1:
         series.append(_line("|e|", "#000000", 2.0))
         data.append(np.linalg.norm(live, axis=1))
-    for i, ov in enumerate(overlays):
-        color = VARIANT_COLORS[i % len(VARIANT_COLORS)]
+    ys = []
+    for ov in overlays:
         res = grid.resample(ov.t, ov.e)
-        y = res[:, 0] if nv == 1 and ov.e.shape[1] == 1 else np.linalg.norm(res, axis=1)
-        series.append(_line(ov.label if nv == 1 else f"|e| {ov.label}", color, 1.5, (6, 4)))
-        data.append(y)
+        ys.append((ov.diverged, res[:, 0] if nv == 1 and ov.e.shape[1] == 1 else np.linalg.norm(res, axis=1)))
+    bound = _bound(live, ys)
+    for i, (ov, (diverged, y)) in enumerate(zip(overlays, ys)):
+        color = VARIANT_COLORS[i % len(VARIANT_COLORS)]
+        label = ov.label if nv == 1 else f"|e| {ov.label}"
+        series.append(_line(label + (" (diverged)" if diverged else ""), color, 1.5, (6, 4)))
+        data.append(_clip(y, bound) if diverged else y)
     key = ("error", nv, tuple(o.name for o in overlays))
     return PlotData(key, tuple(series), tuple(data))
 
@@ -133,9 +217,11 @@ def effort_plot(grid: TimeGrid, log, overlays: list[Overlay]) -> PlotData:
     series = [{"label": "t [s]"}, _line("effort", JOINT_COLORS[0], 2.0)]
     cum = np.cumsum(np.sum(np.asarray(log.tau) ** 2, axis=1)) * grid.dt if log.n else np.zeros(0)
     data = [grid.t, grid.live(cum[:, None], log.n)[:, 0] if log.n else np.full(grid.t.size, np.nan)]
-    for i, ov in enumerate(overlays):
+    ys = [(ov.diverged, grid.resample(ov.t, ov.effort[:, None])[:, 0]) for ov in overlays]
+    bound = _bound(data[1], ys)
+    for i, (ov, (diverged, y)) in enumerate(zip(overlays, ys)):
         series.append(_line(ov.label, VARIANT_COLORS[i % len(VARIANT_COLORS)], 1.5, (6, 4)))
-        data.append(grid.resample(ov.t, ov.effort[:, None])[:, 0])
+        data.append(_clip(y, bound) if diverged else y)
     return PlotData(("effort", tuple(o.name for o in overlays)), tuple(series), tuple(data))
 
 
@@ -194,12 +280,13 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
 
     x is Re(s) (sorted), y is Im(s): an upper, a lower and a real-axis branch set, the
     open-loop poles (Ki = 0), the current closed-loop poles and, when the locus crosses
-    into the right half-plane, the crossing points on the imaginary axis.
+    into the right half-plane, the crossing points on the imaginary axis (at the Routh
+    bound on Ki).
     """
     roots = np.asarray(rl.roots).ravel()
     roots = roots[np.isfinite(roots)]
     scale = max(1.0, float(np.max(np.abs(roots)))) if roots.size else 1.0
-    eps = 1e-6 * scale
+    eps = 2e-3 * scale  # a double root splits with round-off imaginary parts: call those real
     upper = roots[roots.imag > eps]
     lower = roots[roots.imag < -eps]
     real = roots[np.abs(roots.imag) <= eps]
@@ -211,7 +298,7 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
         crossing = r[np.argsort(-r.real)[:2]]  # the pair that crosses the jw axis
     groups = [("upper", upper), ("lower", lower), ("real", real), ("Ki = 0", open_loop),
               ("current Ki", current), ("crossing", crossing)]
-    xs = np.concatenate([g.real for _, g in groups] + [np.zeros(2)])  # + two samples of the jw axis
+    xs = np.concatenate([g.real for _, g in groups])
     order = np.argsort(xs, kind="stable")
     x = xs[order]
     columns = []
@@ -221,11 +308,14 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
         col[offset:offset + g.size] = 0.0 if name == "real" else g.imag
         offset += g.size
         columns.append(col[order])
-    axis = np.full(xs.size, np.nan)
     im_extent = max(float(np.max(np.abs(roots.imag))) if roots.size else 1.0, 1e-3)
-    axis[offset:offset + 2] = [-im_extent, im_extent]
-    columns.append(axis[order])
     bound = f"{ki_bound:.3g}" if ki_bound is not None else "n/a"
+    finite = np.concatenate([g for _, g in groups])
+    lo, hi = float(np.min(finite.real)), max(float(np.max(finite.real)), 0.0)
+    pad = 0.06 * max(hi - lo, 1e-3)
+    y_top = 1.15 * max(im_extent, 0.15 * (hi - lo))
+    scales = {"x": {"time": False, "auto": False, "range": [lo - pad, hi + pad]},
+              "y": {"auto": False, "range": [-y_top, y_top]}}
     series = (
         {"label": "Re(s)"},
         _line("locus Im>0", "#1f77b4", 2.0),
@@ -234,9 +324,8 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
         _points("poles at Ki = 0", "#555555", 7),
         _points(f"poles at Ki = {ki:.3g}", "#d62728", 10),
         _points(f"jw crossing (Ki = {bound})", "#ff7f0e", 9),
-        _line("jw axis", "#999999", 1.0, (4, 4)),
     )
-    return PlotData(("root_locus",), series, (x, *columns))
+    return PlotData(("root_locus",), series, (x, *columns), scales)
 
 
 def _points(label: str, color: str, size: float) -> dict:
@@ -267,28 +356,34 @@ def routh_markdown(theory: dict, M_b: tuple[float, float] | None, kp: float, kd:
 
 
 def _fmt(v, unit: str = "", pct: bool = False) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    if isinstance(v, (list, tuple)):
+        v = [x for x in v if isinstance(x, (int, float)) and math.isfinite(x)]
+        v = max(v, key=abs) if v else None
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
         return "–"
-    if isinstance(v, list):
-        if not v:
-            return "–"
-        v = max(v, key=abs)
     if pct:
         return f"{100 * v:.2f} %"
     return f"{v:.4g}{unit}"
 
 
-def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool) -> str:
+def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool, pid: bool = False) -> str:
     """Predicted (linear theory) vs measured numbers as a table."""
     label = "measured" if final else "measured so far"
+    extra = ""
+    pose = [(name, key, unit) for name, key, unit in (
+        ("hand position error, final", "position_error_final", " m"), ("hand position error, RMS", "position_error_rms", " m"),
+        ("hand rotation error, final", "rotation_error_final", " rad")) if measured.get(key) is not None]
+    if pose:
+        extra = "\n\n| task space | " + label + " |\n|---|---|\n" + "\n".join(
+            f"| {name} | {_fmt(measured.get(key), unit)} |" for name, key, unit in pose)
     if not scalar:
         lines = [f"| | {label} |", "|---|---|"]
         for name, key, unit, pct in (("overshoot (worst joint)", "overshoot", "", True),
                                      ("settling time (2 %, worst joint)", "settling_time", " s", False),
                                      ("final error (largest joint)", "steady_state_error", " rad", False),
-                                     ("RMS error |e|", "rms_error", " rad", False), ("effort", "effort", "", False)):
+                                     ("RMS error ‖e‖", "rms_error", " rad", False), ("effort", "effort", "", False)):
             lines.append(f"| {name} | {_fmt(measured.get(key), unit, pct)} |")
-        return "Linear theory (zeta, omega_n, Routh) is for the single joint.\n\n" + "\n".join(lines)
+        return "Linear theory (zeta, omega_n, Routh) is for the single joint.\n\n" + "\n".join(lines) + extra
     lines = [f"| | predicted | {label} |", "|---|---|---|"]
     lines.append(f"| overshoot | {_fmt(theory.get('predicted_overshoot'), pct=True)} "
                  f"| {_fmt(measured.get('overshoot'), pct=True)} |")
@@ -302,6 +397,8 @@ def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool) -> 
     head = ""
     if theory.get("zeta") is not None:
         head = f"zeta = {_fmt(theory.get('zeta'))}, omega_n = {_fmt(theory.get('omega_n'), ' rad/s')}\n\n"
-    elif not scalar:
-        head = "Linear theory (zeta, omega_n) is for the single joint; measured numbers below.\n\n"
-    return head + "\n".join(lines)
+    tail = ""
+    if pid:
+        tail = ("\n\nPredictions are the PD part's second-order numbers (Ki = 0); with Ki > 0 the error "
+                "dynamics are third order: see the root locus and the Routh array.")
+    return head + "\n".join(lines) + tail

@@ -197,6 +197,8 @@ class RobotView:
     """The robot, its ghost at q_d and (several joints) the end-effector trail, in one tab."""
 
     def __init__(self, client: viser.ClientHandle, robot: Robot, lite: bool = False, prefix: str = "/lab") -> None:
+        """`prefix`: a scene path of its own (a new one per view: a name viser has just
+        removed is not reused)."""
         self.client, self.robot, self.prefix = client, robot, prefix
         urdf = load_urdf(robot, lite)
         scene = client.scene
@@ -294,10 +296,58 @@ class RobotView:
     @robot_visible.setter
     def robot_visible(self, visible: bool) -> None:
         self.root.visible = visible
-        self.ghost_root.visible = visible
+        self.ghost_root.visible = visible and self.ghost_wanted
+
+    ghost_wanted = True
+
+    def show_ghost(self, wanted: bool) -> None:
+        """The ghost shows q_d; a task-space controller has none (its q_d is only logged)."""
+        self.ghost_wanted = wanted
+        self.ghost_root.visible = wanted and self.root.visible
 
     def remove(self) -> None:
         # removing a frame removes everything under it (ViserUrdf's frames and meshes)
         for handle in (self._trail_handle, self._floor, self.root, self.ghost_root):
             if handle is not None:
                 handle.remove()
+
+
+class TargetView:
+    """The hand's target in task-space lessons: a frame at X_sd(t) and a gizmo to drag it.
+
+    While nobody drags it, the gizmo follows the lesson's reference; dragging calls
+    `on_move(position, wxyz)` (the session moves the target), and from then on the
+    target stays where the student left it.
+    """
+
+    def __init__(self, client: viser.ClientHandle, prefix: str, on_move, scale: float = 0.18) -> None:
+        self.client = client
+        self.frame = client.scene.add_frame(f"{prefix}/target", axes_length=0.6 * scale, axes_radius=0.04 * scale)
+        self.gizmo = client.scene.add_transform_controls(f"{prefix}/target_gizmo", scale=scale, depth_test=False,
+                                                         opacity=0.8)
+        self.dragging = False
+        self._due = 0.0
+        self._on_move = on_move
+
+        @self.gizmo.on_update
+        def _(event) -> None:
+            self.dragging = event.phase != "end"
+            if event.client is None:
+                return  # our own pose update
+            self.frame.position, self.frame.wxyz = self.gizmo.position, self.gizmo.wxyz
+            self._on_move(np.asarray(self.gizmo.position), np.asarray(self.gizmo.wxyz))
+
+    def show(self, X_sd) -> None:
+        """Put the frame and the gizmo at the desired pose (15 Hz; never under the student's hand)."""
+        now = time.perf_counter()
+        if self.dragging or now < self._due or X_sd is None:
+            return
+        self._due = now + GHOST_PERIOD
+        wxyz = _quat_from_matrix(np.asarray(X_sd.rotation))
+        pos = np.asarray(X_sd.translation, dtype=float)
+        self.frame.position, self.frame.wxyz = pos, wxyz
+        self.gizmo.position, self.gizmo.wxyz = pos, wxyz
+
+    def remove(self) -> None:
+        self.frame.remove()
+        self.gizmo.remove()

@@ -36,7 +36,12 @@ def run_workers() -> int:
 
 
 class LabServer:
-    """The running lab: a viser server and the tabs connected to it."""
+    """The running lab: a viser server and the tabs connected to it.
+
+    The variants run in worker processes started with "spawn", which imports the main
+    module again: a script that makes a LabServer needs the usual
+    `if __name__ == "__main__":` guard (`lab serve`, pytest and the benchmark have it).
+    """
 
     def __init__(
         self,
@@ -131,7 +136,7 @@ class LabServer:
             tab.close()
         self.viser.stop()
         self.jobs.shutdown(wait=False, cancel_futures=True)
-        self.runs.shutdown(wait=False, cancel_futures=True)
+        self.runs.shutdown(wait=True, cancel_futures=True)  # wait=False trips Python's atexit hook
 
 
 def serve(lesson: str | None = None, host: str = "127.0.0.1", port: int = 8080,

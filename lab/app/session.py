@@ -103,6 +103,7 @@ class Analysis:
     gains: tuple[float, float, float] | None = None  # (kp, kd, ki) the theory was computed for
     variants: dict[str, Any] = dataclasses.field(default_factory=dict)  # name -> RunResult
     variant_errors: dict[str, str] = dataclasses.field(default_factory=dict)
+    variant_pose: dict[str, Any] = dataclasses.field(default_factory=dict)  # name -> (t, (k, 2) pose error)
     final_metrics: dict[str, Any] | None = None  # metrics_of the completed run
     variants_done: bool = False
 
@@ -217,6 +218,7 @@ class Session:
         self._closed = False
         self._analysis_gen = 0
         self._analysis_due: float | None = time.perf_counter()  # right away for the first lesson
+        self.se3_target = None  # a FixedTarget once the student has dragged the target (task space)
         self._anchor()
         self._thread = threading.Thread(target=self._run, name=f"lab-session-{id(self):x}", daemon=True)
 
@@ -290,6 +292,52 @@ class Session:
                 self._after_steps_locked()
             self._changed()
 
+    @property
+    def task_space(self) -> bool:
+        """Does the lesson have an SE(3) reference (a target pose for the hand)?"""
+        return getattr(self.built, "se3_ref", None) is not None
+
+    def se3_reference(self):
+        """The hand's reference now: the lesson's SE(3) motion, or the dragged target."""
+        with self.lock:
+            if self._closed:
+                return None
+            return self.se3_target if self.se3_target is not None else getattr(self.built, "se3_ref", None)
+
+    def notices(self) -> str | None:
+        """The controller's or the IK reference's notice (out of reach, near a singularity)."""
+        with self.lock:
+            if self._closed:
+                return None
+            parts = [getattr(self.built.controller, "notice", None), getattr(self.built.reference, "notice", None)]
+        return "; ".join(p for p in parts if p) or None
+
+    def set_target(self, position, wxyz) -> None:
+        """Move the hand's target to a fixed pose (the browser's gizmo); the run goes on.
+
+        The task-space controller or the inverse-kinematics reference takes it from the
+        next servo cycle (`set_target` in lab.controllers.task_space and lab.ik).
+        """
+        import pinocchio as pin
+
+        from lab.se3 import FixedTarget
+
+        w, x, y, z = (float(v) for v in wxyz)
+        X = pin.SE3(pin.Quaternion(w, x, y, z).normalized().toRotationMatrix(), np.asarray(position, dtype=float))
+        with self._cond:
+            if self._closed or not self.task_space:
+                return
+            c, ref = self.built.controller, self.built.reference
+            if hasattr(c, "set_target") and self.lesson.controller.type == "task_space":
+                c.set_target(X)
+            elif hasattr(ref, "set_target"):
+                ref.set_target(X)
+            else:
+                raise LabError("reference: this lesson's reference cannot be moved")
+            self.se3_target = FixedTarget(X)
+            self._force_step = self.state == RUNNING
+            self._changed()
+
     def set_speed(self, speed: float) -> None:
         with self._cond:
             if self._closed:
@@ -339,6 +387,7 @@ class Session:
                 return
             was_paused = self.state == PAUSED
             self.lesson, self.built = lesson, built
+            self.se3_target = None
             self.notice = None
             self.run_id += 1
             self.state = PAUSED if was_paused else RUNNING
@@ -489,7 +538,11 @@ class Session:
         return int(round(self.lesson.duration / self.lesson.dt))
 
     def _restart_locked(self) -> None:
-        self.built.sim.reset()
+        if self.se3_target is not None:  # a dragged target: back to the lesson's own reference
+            self.built = build(self.lesson)
+            self.se3_target = None
+        else:
+            self.built.sim.reset()
         self.notice = None
         self.run_id += 1
         self.analysis.final_metrics = None
@@ -557,7 +610,9 @@ class Session:
             if self._closed or gen != self._analysis_gen:
                 return
             try:
-                result = self._runs.submit(run_one, lesson, name).result() if self._runs else run_one(lesson, name)
+                result = self._run_variant(lesson, name, gen)
+                if result is None:  # closed, or the settings changed meanwhile
+                    return
                 err = None
             except LabError as exc:
                 result, err = None, str(exc)
@@ -568,9 +623,13 @@ class Session:
             except Exception as exc:  # a variant must never take the session down
                 result, err = None, f"{type(exc).__name__}: {exc}"
 
-            def put_variant(a: Analysis, name=name, result=result, err=err) -> None:
+            pose = _pose_series(result) if result is not None else None
+
+            def put_variant(a: Analysis, name=name, result=result, err=err, pose=pose) -> None:
                 if result is not None:
                     a.variants[name] = result
+                    if pose is not None:
+                        a.variant_pose[name] = pose
                 else:
                     a.variant_errors[name] = err or "failed"
 
@@ -581,6 +640,19 @@ class Session:
             a.variants_done = True
 
         self._publish(gen, done)
+
+    def _run_variant(self, lesson: Lesson, name: str, gen: int):
+        """run_one in the run pool (another process) if there is one; None if no longer wanted."""
+        if self._runs is None:
+            return run_one(lesson, name)
+        future = self._runs.submit(run_one, lesson, name)
+        while True:
+            try:
+                return future.result(timeout=0.2)
+            except TimeoutError:
+                if self._closed or gen != self._analysis_gen:
+                    future.cancel()
+                    return None
 
     def _submit_final_metrics(self) -> None:
         built, log, status = self.built, self.built.sim.log, self.built.sim.status
@@ -602,6 +674,25 @@ class Session:
             self._jobs.submit(job)
         except RuntimeError:
             pass
+
+
+POSE_POINTS = 250  # samples of a variant's hand pose error (forward kinematics each)
+
+
+def _pose_series(result) -> tuple[np.ndarray, np.ndarray] | None:
+    """A task-space variant's hand pose error over time, for the overlay (None in joint space)."""
+    from lab.app.plots import pose_error_series
+
+    try:
+        b = build(result.lesson)
+        if getattr(b, "se3_ref", None) is None or result.log.n == 0:
+            return None
+        idx = np.arange(0, result.log.n, max(1, result.log.n // POSE_POINTS))
+        fid = b.robot.model.getFrameId(b.robot.ee_frame)
+        return result.log.t[idx], pose_error_series(result.log, b.se3_ref, b.robot.model, fid, idx)
+    except Exception as exc:
+        _report(exc)
+        return None
 
 
 class _FinishedSim(NamedTuple):
