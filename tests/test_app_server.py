@@ -453,3 +453,42 @@ def test_lesson_text_is_escaped():
 
     md = lesson_markdown(validate(data))
     assert "<script>" not in md and "<img" not in md and "&lt;script&gt;" in md
+
+
+def test_dragging_the_target_moves_the_hand(session_factory):
+    """Task space: the gizmo's pose reaches the controller (task_space, or the IK route) live."""
+    import pinocchio as pin
+
+    for controller in ("task_space", "computed_torque"):
+        s = session_factory("task-space", {"controller.type": controller})
+        assert s.task_space
+        assert wait_until(lambda: s.frame().t > 0.3, timeout=10)
+        robot = s.built.robot
+        X0 = s.se3_reference()(0.0).X
+        target = X0.translation + np.array([0.0, 0.05, -0.05])
+        wxyz = pin.Quaternion(X0.rotation).coeffs()  # (x, y, z, w)
+        s.set_target(target, [wxyz[3], wxyz[0], wxyz[1], wxyz[2]])
+        assert s.state == RUNNING and s.se3_target is not None
+        assert wait_until(lambda: s.frame().t > 3.0 or s.state != RUNNING, timeout=15)
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, s.frame().q)
+        hand = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation
+        assert np.linalg.norm(hand - target) < 0.01, controller
+        s.reset()  # back to the lesson's own motion
+        assert s.se3_target is None
+
+
+def test_task_space_tab_has_a_target_gizmo(lab_server):
+    from lab.app.probe import ProbeClient
+
+    srv = lab_server()
+    with ProbeClient(srv.url):
+        (tab,) = srv.wait_for_tabs(1)
+        assert tab.target_view is None
+        tab.switch_lesson(next(l for l in srv.lessons if l.id == "task-space"))
+        assert tab.target_view is not None and not tab.robot_view.ghost_wanted
+        assert "per-joint" not in str(tab.controls.gains.joints).lower() and not tab.controls.gains.joints
+        assert wait_until(lambda: tab.session.frame().t > 0.5, timeout=10)
+        assert wait_until(lambda: "pose_error" in tab.plot_handles.uplots, timeout=10)
+        tab.switch_lesson(srv.lessons[0])
+        assert tab.target_view is None and tab.robot_view.ghost_wanted

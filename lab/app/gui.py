@@ -652,8 +652,12 @@ class TabApp:
                 if name in a.variants:
                     m = a.variants[name].metrics
                     extra = " · **diverged**" if m.get("diverged") else ""
-                    rows.append(f"- *{label}*: RMS error {plots._fmt(m.get('rms_error'), ' rad')}, "
-                                f"final error {plots._fmt(m.get('steady_state_error'), ' rad')}{extra}")
+                    if m.get("position_error_rms") is not None:  # task space: the hand's error
+                        rows.append(f"- *{label}*: hand position error RMS {plots._fmt(m.get('position_error_rms'), ' m')}, "
+                                    f"final {plots._fmt(m.get('position_error_final'), ' m')}{extra}")
+                    else:
+                        rows.append(f"- *{label}*: RMS error {plots._fmt(m.get('rms_error'), ' rad')}, "
+                                    f"final error {plots._fmt(m.get('steady_state_error'), ' rad')}{extra}")
                 elif name in a.variant_errors:
                     rows.append(f"- *{label}*: {escape(a.variant_errors[name])}")
                 else:

@@ -382,8 +382,11 @@ def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool, pid
                                      ("settling time (2 %, worst joint)", "settling_time", " s", False),
                                      ("final error (largest joint)", "steady_state_error", " rad", False),
                                      ("RMS error ‖e‖", "rms_error", " rad", False), ("effort", "effort", "", False)):
+            if pose and key != "effort" and measured.get(key) is None:
+                continue  # task space: the joint errors against a dummy q_d mean nothing
             lines.append(f"| {name} | {_fmt(measured.get(key), unit, pct)} |")
-        return "Linear theory (zeta, omega_n, Routh) is for the single joint.\n\n" + "\n".join(lines) + extra
+        note = "Linear theory (zeta, omega_n, Routh) is for the single joint."
+        return note + "\n\n" + ("\n".join(lines) if len(lines) > 2 else "") + extra
     lines = [f"| | predicted | {label} |", "|---|---|---|"]
     lines.append(f"| overshoot | {_fmt(theory.get('predicted_overshoot'), pct=True)} "
                  f"| {_fmt(measured.get('overshoot'), pct=True)} |")
