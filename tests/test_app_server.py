@@ -123,8 +123,8 @@ def test_gain_change_reaches_the_running_simulation(session_factory):
     s = session_factory("pd-horizontal")
     assert wait_until(lambda: s.frame().t > 0.2)
     s.set_gains(kp=40.0)
-    assert s.built.controller.kp == 40.0 and s.lesson.controller.kp == 40.0
     assert wait_until(lambda: len(s.gain_latencies) == 1)
+    assert s.built.controller.kp == 40.0 and s.lesson.controller.kp == 40.0
     assert s.gain_latencies[0] < 0.05  # target: < 50 ms from the GUI event to the first step
     assert wait_until(lambda: s.frame().t > 0.6)
     assert s.state == RUNNING  # no reset: the run went on
@@ -142,7 +142,7 @@ def test_gain_change_reaches_the_running_simulation(session_factory):
 def test_per_joint_gains_and_bad_gains(session_factory):
     s = session_factory("pd-lyapunov")
     s.set_gains(kp=[5.0, 3.0])
-    assert list(s.built.controller.kp) == [5.0, 3.0]
+    assert wait_until(lambda: list(s.built.controller.kp) == [5.0, 3.0])
     from lab.exceptions import LabError
 
     with pytest.raises(LabError):
@@ -155,6 +155,7 @@ def test_per_joint_gains_and_bad_gains(session_factory):
 def test_two_sessions_are_independent(session_factory):
     a, b = session_factory(), session_factory()
     a.set_gains(kp=40.0, kd=1.0)
+    assert wait_until(lambda: a.built.controller.kp == 40.0 and a.built.controller.kd == 1.0)
     assert b.built.controller.kp == 10.0 and b.lesson.controller.kp == 10.0
     b.change({"model_error.mass": 0.5, "gravity": 3.0})
     assert a.lesson.gravity == 0.0 and a.lesson.model_error.mass == 0.0
@@ -374,6 +375,7 @@ def test_good_preset_upload_and_save_round_trip(lab_server, tmp_path, cli):
         assert tab.session.lesson.id == "pid-routh"
         assert tab.lesson_picker.value.endswith("(uploaded)")
         tab.session.set_gains(kp=12.5, ki=7.0)
+        assert wait_until(lambda: tab.session.lesson.controller.kp == 12.5)
         tab.session.change({"model_error.mass": 0.2})
         saved = tab.session.lesson.to_toml()
     again = lesson_from_text(saved, "saved.toml")

@@ -393,9 +393,9 @@ class TabApp:
 
     def _wire_controls(self, c: LessonControls, nv: int) -> None:
         for name in ("kp", "ki", "kd"):
-            c.gains.master[name].on_update(self._guard(lambda e, name=name: self._on_master_gain(name, e)))
-            for j, h in enumerate(c.gains.joints.get(name, [])):
-                h.on_update(self._guard(lambda e, name=name: self._on_joint_gain(name, e)))
+            c.gains.master[name].on_update(self._gain_callback(name, per_joint=False))
+            for h in c.gains.joints.get(name, []):
+                h.on_update(self._gain_callback(name, per_joint=True))
         c.controller.on_update(self._guard(lambda e: self._change({"controller.type": c.controller.value})))
         c.anti_windup.on_update(self._guard(lambda e: self._change({"controller.anti_windup": c.anti_windup.value})))
         c.mass.on_update(self._guard(lambda e: self._change({"model_error.mass": c.mass.value})))
@@ -411,18 +411,39 @@ class TabApp:
         c.dt_ms.on_update(self._guard(lambda e: self._change({"dt": round(c.dt_ms.value, 4) * 1e-3})))
         c.gravity.on_update(self._guard(lambda e: self._change({"gravity": c.gravity.value})))
 
-    def _on_master_gain(self, name: str, event) -> None:
-        value = float(self.controls.gains.master[name].value)
-        self.session.set_gains(**{name: value})  # first: the sim gets it now
-        self._message = None
-        with self.lock:
-            for h in self.controls.gains.joints.get(name, []) if self.controls else []:
-                self._set_quietly(h, min(value, h.max))
+    def _gain_callback(self, name: str, per_joint: bool):
+        """A gain slider's callback, run on viser's event loop (async): no hop to a thread
+        pool, and Session.set_gains does not wait for any lock while the run goes on."""
 
-    def _on_joint_gain(self, name: str, event) -> None:
-        values = [float(h.value) for h in self.controls.gains.joints[name]]
-        self.session.set_gains(**{name: values})
-        self._message = None
+        async def on_gain(event) -> None:
+            if self._closed or event.client_id is None:  # our own writes (syncing the sliders)
+                return
+            try:
+                controls = self.controls
+                if controls is None:
+                    return
+                if per_joint:
+                    self.session.set_gains(**{name: [float(h.value) for h in controls.gains.joints[name]]})
+                else:
+                    value = float(controls.gains.master[name].value)
+                    self.session.set_gains(**{name: value})
+                    if controls.gains.joints.get(name):
+                        self.server.jobs.submit(self._sync_joint_sliders, controls, name, value)
+                self._message = None
+            except LabError as exc:
+                self.server.jobs.submit(self._say, str(exc))
+            except Exception as exc:  # never into viser's event loop
+                self.server.jobs.submit(self._say, f"internal error: {type(exc).__name__}: {exc}")
+
+        return on_gain
+
+    def _sync_joint_sliders(self, controls: LessonControls, name: str, value: float) -> None:
+        """The master slider moved: show its value on every joint's slider."""
+        with self.lock:
+            if self._closed or controls is not self.controls:
+                return
+            for h in controls.gains.joints.get(name, []):
+                self._set_quietly(h, min(value, h.max))
 
     def _change(self, settings: dict) -> None:
         """A non-gain setting: rebuild and restart; a bad value is reported and undone."""

@@ -29,6 +29,7 @@ from viser.extras import ViserUrdf
 from lab.robots import Robot
 
 GHOST_RGBA = (0.2, 0.75, 0.35, 0.3)  # the desired configuration q_d
+SKIP_ANGLE = 1e-4  # [rad] a joint that moved less than this since it was last drawn is not resent
 GHOST_PERIOD = 1.0 / 15.0  # [s] the ghost follows a moving q_d at 15 Hz (the robot: every frame)
 TRAIL_RGB = (230, 90, 20)
 TRAIL_POINTS = 600  # end-effector positions kept (sampled at 15 Hz: the last 40 s)
@@ -129,6 +130,7 @@ class _JointPose:
     origin_pos: np.ndarray  # (3,)
     origin_R: np.ndarray  # (3, 3)
     axis: np.ndarray  # (3,) unit
+    sent: float = math.nan  # the joint value last drawn
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         angle = self.q_fixed if self.q_index is None else self.multiplier * float(q[self.q_index]) + self.q_fixed
@@ -179,11 +181,16 @@ class _UrdfPoser:
             return self._set_cfg(q)
         for jp in self._all:
             jp.frame.wxyz, jp.frame.position = jp.pose(q)
+            jp.sent = float(q[jp.q_index]) if jp.q_index is not None else math.nan
 
     def set(self, q: np.ndarray) -> None:
         if self._fallback:
             return self._set_cfg(q)
         for jp in self._moving:
+            angle = float(q[jp.q_index])
+            if abs(angle - jp.sent) < SKIP_ANGLE:
+                continue  # this joint has not moved visibly: no message
+            jp.sent = angle
             wxyz, pos = jp.pose(q)
             jp.frame.wxyz = wxyz
             if jp.kind == "prismatic":

@@ -21,6 +21,7 @@ number; stale results are dropped.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import threading
@@ -213,6 +214,8 @@ class Session:
         self.gain_latencies: deque[float] = deque(maxlen=1000)  # [s] set_gains -> first step with it
         self.gain_applied_at: deque[float] = deque(maxlen=1000)  # perf_counter of those first steps
         self._gain_request: float | None = None
+        self._pending_gains: deque = deque()  # (gains, t_request) queued for the simulation thread
+        self._wake = threading.Event()  # wakes the simulation thread from its wait between ticks
         self._force_step = False
         self._dirty = True
         self._closed = False
@@ -234,6 +237,7 @@ class Session:
             self._closed = True
             self.on_tick = None
             self._cond.notify_all()
+            self._wake.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
         if self._own_jobs:
@@ -266,6 +270,7 @@ class Session:
         with self._cond:
             if self._closed:
                 return
+            self._apply_pending_locked()
             if self.state == RUNNING:
                 self.state = PAUSED
                 self._changed()
@@ -352,24 +357,46 @@ class Session:
         Values are floats (all joints) or per-joint lists. Raises LabError if invalid,
         leaving the session unchanged. `requested_at` (perf_counter time of the GUI
         event) is where the gain-latency measurement starts; default: now.
+
+        Never waits for the simulation's lock while the run is going: the gains are
+        checked here (on a copy of the controller), queued, and the simulation thread,
+        woken at once, puts them in before its next servo cycle. So this is safe to call
+        from viser's event loop.
         """
         t_request = time.perf_counter() if requested_at is None else requested_at
-        with self._cond:
-            if self._closed:
-                return
-            allowed = set(self.built.controller.gain_names) | set(GAIN_NAMES)
-            bad = [k for k in gains if k not in allowed]
-            if bad:
-                raise LabError(f"controller.{bad[0]}: not a gain; allowed {', '.join(GAIN_NAMES)}")
-            lesson = self.lesson.apply({f"controller.{k}": _plain(v) for k, v in gains.items()})
-            self.built.controller.set_gains(**gains)
-            self.lesson = lesson
-            self.built.lesson = lesson
-            if self.state == RUNNING:
+        if self._closed:
+            return
+        built, lesson = self.built, self.lesson
+        allowed = set(built.controller.gain_names) | set(GAIN_NAMES)
+        bad = [k for k in gains if k not in allowed]
+        if bad:
+            raise LabError(f"controller.{bad[0]}: not a gain; allowed {', '.join(GAIN_NAMES)}")
+        gains = {k: _plain(v) for k, v in gains.items()}
+        lesson.apply({f"controller.{k}": v for k, v in gains.items()})  # LessonError if bad
+        copy.copy(built.controller).set_gains(**gains)  # InvalidGain if bad; the real one is untouched
+        self._pending_gains.append((gains, t_request))
+        self._wake.set()
+        if self.state != RUNNING:  # nobody is stepping: put them in now
+            with self._cond:
+                self._apply_pending_locked()
+
+    def _apply_pending_locked(self) -> None:
+        """Queued gain changes into the controller and the lesson, in order."""
+        if not self._pending_gains or self._closed:
+            return
+        while self._pending_gains:
+            gains, t_request = self._pending_gains.popleft()
+            try:
+                self.built.controller.set_gains(**gains)
+                self.lesson = self.lesson.apply({f"controller.{k}": v for k, v in gains.items()})
+            except LabError:  # checked when queued; a rebuild in between may have changed the controller
+                continue
+            self.built.lesson = self.lesson
+            if self.state == RUNNING and self._gain_request is None:
                 self._gain_request = t_request
                 self._force_step = True
-            self._schedule_analysis()
-            self._changed()
+        self._schedule_analysis()
+        self._changed()
 
     def change(self, settings: dict[str, Any]) -> None:
         """Apply dotted-key settings (e.g. {"model_error.mass": 0.2}), rebuild, restart.
@@ -385,6 +412,7 @@ class Session:
         with self._cond:
             if self._closed:
                 return
+            self._pending_gains.clear()  # meant for the controller being replaced
             was_paused = self.state == PAUSED
             self.lesson, self.built = lesson, built
             self.se3_target = None
@@ -470,12 +498,12 @@ class Session:
             self.stats.tick_time += t2 - t1
             self.stats.ticks += 1
             next_tick = max(next_tick + self.tick, t2 - self.tick)
-            with self._cond:
-                if not self._closed and not self._force_step and not self._dirty:
-                    self._cond.wait(timeout=max(0.0, next_tick - time.perf_counter()))
+            if not (self._closed or self._force_step or self._dirty or self._pending_gains):
+                self._wake.wait(timeout=max(0.0, next_tick - time.perf_counter()))
+            self._wake.clear()
 
     def _has_work(self) -> bool:
-        if self.state == RUNNING or self._dirty or self._force_step:
+        if self.state == RUNNING or self._dirty or self._force_step or self._pending_gains:
             return True
         return self._analysis_due is not None and time.perf_counter() >= self._analysis_due
 
@@ -485,6 +513,7 @@ class Session:
         return max(0.0, self._analysis_due - time.perf_counter())
 
     def _tick_locked(self, now: float) -> None:
+        self._apply_pending_locked()
         if self.state != RUNNING:
             self._force_step = False
             return
@@ -514,6 +543,8 @@ class Session:
     def _step_locked(self, steps: int) -> None:
         sim = self.built.sim
         for _ in range(steps):
+            if self._pending_gains:  # a gain arrived mid-chunk: it goes into this very cycle
+                self._apply_pending_locked()
             if not sim.step():
                 break
             if self._gain_request is not None:
@@ -555,6 +586,7 @@ class Session:
         self.version += 1
         self._dirty = True
         self._cond.notify_all()
+        self._wake.set()
 
     # --- analysis jobs ---------------------------------------------------------------------
 
@@ -661,7 +693,7 @@ class Session:
 
         def job() -> None:
             try:
-                m = metrics_of(frozen)
+                m = _final_metrics(frozen)
             except Exception as exc:
                 _report(exc)
                 return
@@ -693,6 +725,23 @@ def _pose_series(result) -> tuple[np.ndarray, np.ndarray] | None:
     except Exception as exc:
         _report(exc)
         return None
+
+
+def _final_metrics(built: Built) -> dict[str, Any]:
+    """The completed run's metrics: `metrics_of` (what `lab run` prints), except that with
+    several joints the Lyapunov V is left out unless the lesson plots it: V needs M(q) at
+    every servo cycle (~50 ms of this process's GIL for a 4 s UR5 run)."""
+    lesson = built.lesson
+    if built.plant.scalar or "lyapunov" in lesson.plots:
+        return metrics_of(built)
+    from lab.metrics import measure
+
+    out = measure(built.sim.log, built.sim.status, setpoint=lesson.reference.type == "setpoint", kp=0.0,
+                  dynamics=built.plant.dyn, dt=lesson.dt)
+    if lesson.controller.type == "task_space":  # joint errors against a dummy q_d mean nothing
+        out.update(dict.fromkeys(["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error"]))
+    out.update(theory(built))
+    return out
 
 
 class _FinishedSim(NamedTuple):
