@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 KEEPS_REAL_TIME = 0.98
-SWEEP = {"pd-horizontal": [1, 10, 20, 30], "multi-joint": [1, 4, 8, 12]}
+SWEEP = {"pd-horizontal": [1, 10, 20, 30], "multi-joint": [1, 4, 8, 12], "task-space": [4, 8]}
 
 
 # --- the "browsers": probe clients in their own process -------------------------------------

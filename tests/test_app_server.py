@@ -494,3 +494,21 @@ def test_task_space_tab_has_a_target_gizmo(lab_server):
         assert wait_until(lambda: "pose_error" in tab.plot_handles.uplots, timeout=10)
         tab.switch_lesson(srv.lessons[0])
         assert tab.target_view is None and tab.robot_view.ghost_wanted
+
+
+def test_lessons_dir_serves_a_course_and_a_bad_folder_is_one_line(lab_server, tmp_path):
+    from lab.app.probe import ProbeClient
+    from lab.exceptions import LessonError
+
+    text = (ROOT / "lessons" / "03_pid_routh.toml").read_text().replace('id = "pid-routh"', 'id = "my-course-1"')
+    (tmp_path / "01_mine.toml").write_text(text)
+    srv = lab_server(lessons_dir=tmp_path)
+    assert [l.id for l in srv.lessons] == ["my-course-1"]
+    with ProbeClient(srv.url):
+        (tab,) = srv.wait_for_tabs(1)
+        assert tab.session.lesson.id == "my-course-1"
+        assert tab.lesson_picker.options == (tab.lesson_picker.value,)
+    with pytest.raises(LessonError, match="not a folder"):
+        lab_server(lessons_dir=tmp_path / "missing")
+    with pytest.raises(LessonError, match="unknown lesson"):
+        lab_server(lesson="no-such-lesson")

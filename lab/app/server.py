@@ -30,6 +30,16 @@ SWITCH_INTERVAL = 0.001  # [s] GIL switch interval of the server process
 ANALYSIS_WORKERS = 2  # threads that schedule every tab's analysis (theory, root locus, variants)
 
 
+RUN_NICENESS = 10  # the variants' processes yield the CPU to the tabs (and, on one machine, the browsers)
+
+
+def _background_worker() -> None:
+    try:
+        os.nice(RUN_NICENESS)
+    except OSError:  # not allowed here: run at normal priority
+        pass
+
+
 def run_workers() -> int:
     """Processes for the variants' headless runs: the cores the server's own GIL leaves free."""
     return max(1, (os.cpu_count() or 2) - 1)
@@ -70,7 +80,8 @@ class LabServer:
         self.jobs = ThreadPoolExecutor(ANALYSIS_WORKERS, thread_name_prefix="lab-analysis")
         # variants run in other processes: a UR5 variant is ~0.2 s of CPU, and in this
         # process it would hold the GIL that every tab's simulation thread needs
-        self.runs = ProcessPoolExecutor(run_workers(), mp_context=multiprocessing.get_context("spawn"))
+        self.runs = ProcessPoolExecutor(run_workers(), mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_background_worker)
         self.tabs: dict[int, TabApp] = {}
         self._tabs_lock = threading.Lock()
         self.requested_port = port
