@@ -283,14 +283,17 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
     into the right half-plane, the crossing points on the imaginary axis (at the Routh
     bound on Ki).
     """
-    roots = np.asarray(rl.roots).ravel()
+    # the Ki = 0 row is left out of the branches: python-control returns the double pole of a
+    # critically damped PD with a spurious +-0.03j there (a double root is ill-conditioned)
+    roots = np.asarray(rl.roots)[1:].ravel()
     roots = roots[np.isfinite(roots)]
     scale = max(1.0, float(np.max(np.abs(roots)))) if roots.size else 1.0
     eps = 2e-3 * scale  # a double root splits with round-off imaginary parts: call those real
     upper = roots[roots.imag > eps]
     lower = roots[roots.imag < -eps]
     real = roots[np.abs(roots.imag) <= eps]
-    open_loop = np.asarray(rl.roots[0]) if len(rl.roots) else np.zeros(0, complex)
+    open_loop = np.asarray(rl.roots[0], dtype=complex) if len(rl.roots) else np.zeros(0, complex)
+    open_loop = np.where(np.abs(open_loop.imag) < 0.05 * scale, open_loop.real + 0j, open_loop)
     current = np.asarray(rl.poles, dtype=complex)
     crossing = np.zeros(0, complex)
     if ki_crossing is not None and ki_crossing > 0 and len(rl.gains):

@@ -215,6 +215,9 @@ class RobotView:
             self._vis = ViserUrdf(client, urdf, root_node_name=f"{prefix}/robot")
             self._ghost = ViserUrdf(client, urdf, root_node_name=f"{prefix}/ghost",
                                     mesh_color_override=GHOST_RGBA)
+        for mesh in getattr(self._ghost, "_meshes", []):  # the ghost shows the moving links only
+            if mesh.name.rsplit("/", 1)[0] == f"{prefix}/ghost/visual":  # fixed to the world: the stand
+                mesh.visible = False
         self._pose = _UrdfPoser(self._vis, urdf, robot)
         self._ghost_pose = _UrdfPoser(self._ghost, urdf, robot)
         q0 = np.asarray(robot.q_home, dtype=float)
@@ -239,12 +242,13 @@ class RobotView:
     def place_camera(self) -> None:
         """Look at the robot from the front (-y), a little from above."""
         lo, hi = self.bounds
-        reach = self._reach()
-        center = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
-        if not self.multi:
-            center = np.array([0.0, 0.0, 0.0])
-        size = max(reach, 0.3)
-        pos = center + size * np.array([0.9, -2.6, 1.1]) * (0.7 if self.multi else 0.75)
+        if self.multi:  # the whole arm
+            center = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
+            pos = center + max(self._reach(), 0.3) * np.array([0.63, -1.8, 0.77])
+        else:  # one link turning in the x-z plane about the origin: the circle it sweeps
+            link = max(float(np.max(np.abs(hi[:1]))), float(np.max(np.abs(lo[:1]))), 0.1)
+            center = np.array([0.0, 0.0, -0.1 * link])
+            pos = center + link * np.array([1.0, -3.6, 1.2])
         cam = self.client.camera
         cam.up_direction = (0.0, 0.0, 1.0)
         cam.position = tuple(pos)
