@@ -706,7 +706,7 @@ class TabApp:
         th = a.theory or {}
         scalar = len(f.q) == 1
         pid = session.lesson.controller.type in ("pid", "computed_torque") and bool(a.gains and a.gains[2] > 0)
-        if session.task_space and not final:  # the hand's pose error so far (cheap: it is on the grid)
+        if session.task_space and measured.get("position_error_final") is None:  # from the grid (cheap)
             measured = dict(measured)
             vals = self._pose_cache.values[: self._pose_cache.done] if self._pose_cache else np.zeros((0, 2))
             vals = vals[np.isfinite(vals).all(axis=1)]

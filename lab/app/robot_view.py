@@ -242,9 +242,10 @@ class RobotView:
     def place_camera(self) -> None:
         """Look at the robot from the front (-y), a little from above."""
         lo, hi = self.bounds
-        if self.multi:  # the whole arm
-            center = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
-            pos = center + max(self._reach(), 0.3) * np.array([0.63, -1.8, 0.77])
+        if self.multi:  # the sphere the arm can reach, seen from the front
+            r = max(self._reach(), 0.3)
+            center = r * np.array([0.2, 0.0, 0.15])
+            pos = center + r * np.array([0.8, -2.4, 0.9])
         else:  # one link turning in the x-z plane about the origin: the circle it sweeps
             link = max(float(np.max(np.abs(hi[:1]))), float(np.max(np.abs(lo[:1]))), 0.1)
             center = np.array([0.0, 0.0, -0.1 * link])
