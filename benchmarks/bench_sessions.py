@@ -80,7 +80,7 @@ def bench_tabs(lesson_id: str, n: int, window: float, lite: bool = False) -> dic
             time.sleep(0.1)
         t_ready = time.perf_counter() - t_start
         tabs = sorted(tabs, key=lambda t: t.client.client_id)
-        order = {t.client.client_id: i for i, t in enumerate(sorted(srv.tabs.values(), key=lambda t: t.client.client_id))}
+        order = {t.client.client_id: i for i, t in enumerate(tabs)}  # probe i is the i-th connection
         for t in tabs:
             t.session.reset()
         time.sleep(1.0)

@@ -221,7 +221,7 @@ def test_live_metrics_and_csv(session_factory):
 
 def test_closed_session_stops_its_thread_and_is_freed():
     s = Session(load_lesson("pd-horizontal")).start()
-    assert wait_until(lambda: s.frame().t > 0.1)
+    assert wait_until(lambda s=s: s.frame().t > 0.1)
     thread = s._thread
     ref = weakref.ref(s)
     s.close()
@@ -261,7 +261,7 @@ def test_closing_a_tab_stops_its_thread_and_frees_memory(lab_server):
     srv = lab_server()
     c = ProbeClient(srv.url)
     (tab,) = srv.wait_for_tabs(1)
-    assert wait_until(lambda: tab.session.frame().t > 0.1)
+    assert wait_until(lambda tab=tab: tab.session.frame().t > 0.1)
     thread = tab.session._thread
     refs = [weakref.ref(tab), weakref.ref(tab.session), weakref.ref(tab.session.built)]
     del tab
@@ -464,14 +464,14 @@ def test_dragging_the_target_moves_the_hand(session_factory):
     for controller in ("task_space", "computed_torque"):
         s = session_factory("task-space", {"controller.type": controller})
         assert s.task_space
-        assert wait_until(lambda: s.frame().t > 0.3, timeout=10)
+        assert wait_until(lambda s=s: s.frame().t > 0.3, timeout=10)
         robot = s.built.robot
         X0 = s.se3_reference()(0.0).X
         target = X0.translation + np.array([0.0, 0.05, -0.05])
         wxyz = pin.Quaternion(X0.rotation).coeffs()  # (x, y, z, w)
         s.set_target(target, [wxyz[3], wxyz[0], wxyz[1], wxyz[2]])
         assert s.state == RUNNING and s.se3_target is not None
-        assert wait_until(lambda: s.frame().t > 3.0 or s.state != RUNNING, timeout=15)
+        assert wait_until(lambda s=s: s.frame().t > 3.0 or s.state != RUNNING, timeout=15)
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, s.frame().q)
         hand = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation

@@ -273,9 +273,9 @@ def test_screenshot_of_every_lesson(open_tab, lab_server):
         label = _lesson_label(tab, lesson.id)
         if tab.session.lesson.id != lesson.id:
             tab.pick("Lesson", label)
-        assert wait_until(lambda: tab.session.lesson.id == lesson.id, timeout=15)
-        assert wait_until(lambda: tab.session.frame().t > min(2.5, lesson.duration - 0.01), timeout=30)
-        assert wait_until(lambda: "error" not in lesson.plots or (
+        assert wait_until(lambda lesson=lesson: tab.session.lesson.id == lesson.id, timeout=15)
+        assert wait_until(lambda lesson=lesson: tab.session.frame().t > min(2.5, lesson.duration - 0.01), timeout=30)
+        assert wait_until(lambda lesson=lesson: "error" not in lesson.plots or (
             (d := tab.uplot_data("error")) is not None and sum(v is not None for v in d[1]) > 10), timeout=15), \
             f"{lesson.id}: the error plot is empty"
         time.sleep(0.5)

@@ -19,7 +19,8 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
 
 import numpy as np
 import viser
@@ -128,7 +129,7 @@ class PlotHandles:
 class TabApp:
     """One browser tab: a Session, its controls, its 3D view and its plots."""
 
-    def __init__(self, server: "LabServer", client: viser.ClientHandle, lesson: Lesson) -> None:
+    def __init__(self, server: LabServer, client: viser.ClientHandle, lesson: Lesson) -> None:
         self.server, self.client, self.gui = server, client, client.gui
         self.lock = threading.RLock()
         self._local = threading.local()  # .syncing: the tab itself is writing widget values
@@ -273,7 +274,8 @@ class TabApp:
             self._analysis_order = list(dict.fromkeys([*lesson.analysis, "theory", "routh", "root_locus"]))
             with self.analysis_container:
                 self.theory_md = gui.add_markdown("", order=self._panel_order("theory"))
-                self.routh_md = gui.add_markdown("", order=self._panel_order("routh"), visible="routh" in lesson.analysis)
+                self.routh_md = gui.add_markdown("", order=self._panel_order("routh"),
+                                                 visible="routh" in lesson.analysis)
                 self.variants_md = gui.add_markdown("", order=10, visible=bool(lesson.variants))
         self._locus_handle = None
         self._new_grid(lesson)
@@ -674,8 +676,9 @@ class TabApp:
                     m = a.variants[name].metrics
                     extra = " · **diverged**" if m.get("diverged") else ""
                     if m.get("position_error_rms") is not None:  # task space: the hand's error
-                        rows.append(f"- *{label}*: hand position error RMS {plots._fmt(m.get('position_error_rms'), ' m')}, "
-                                    f"final {plots._fmt(m.get('position_error_final'), ' m')}{extra}")
+                        rms, last = m.get("position_error_rms"), m.get("position_error_final")
+                        rows.append(f"- *{label}*: hand position error RMS {plots._fmt(rms, ' m')}, "
+                                    f"final {plots._fmt(last, ' m')}{extra}")
                     else:
                         rows.append(f"- *{label}*: RMS error {plots._fmt(m.get('rms_error'), ' rad')}, "
                                     f"final error {plots._fmt(m.get('steady_state_error'), ' rad')}{extra}")
@@ -683,7 +686,8 @@ class TabApp:
                     rows.append(f"- *{label}*: {escape(a.variant_errors[name])}")
                 else:
                     rows.append(f"- *{label}*: running…")
-            self.variants_md.content = "**Variants** (dashed in the plots; your settings plus the variant's)\n\n" + "\n".join(rows)
+            head = "**Variants** (dashed in the plots; your settings plus the variant's)"
+            self.variants_md.content = head + "\n\n" + "\n".join(rows)
         th = a.theory or {}
         kp, kd, ki = a.gains if a.gains is not None else (0.0, 0.0, 0.0)
         if "routh" in lesson.analysis:

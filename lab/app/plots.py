@@ -132,7 +132,7 @@ def pose_error_series(log, ref, model, frame_id: int, idx: np.ndarray, data=None
 class PoseErrorCache:
     """The hand's pose error on the grid, computed once per sample against the target of the moment."""
 
-    def __init__(self, grid: "TimeGrid", model, frame_id: int) -> None:
+    def __init__(self, grid: TimeGrid, model, frame_id: int) -> None:
         self.grid, self.model, self.fid = grid, model, frame_id
         self.data = model.createData()  # ours: the simulation thread has its own
         self.values = np.full((grid.t.size, 2), np.nan)
@@ -151,7 +151,7 @@ class PoseErrorCache:
         return self.values
 
 
-def pose_error_plot(grid: "TimeGrid", values: np.ndarray, overlays: list[Overlay]) -> PlotData:
+def pose_error_plot(grid: TimeGrid, values: np.ndarray, overlays: list[Overlay]) -> PlotData:
     """The hand's position error [m] and rotation error [rad]; variants' position error dashed."""
     series = [{"label": "t [s]"}, _line("position |p_d - p| [m]", JOINT_COLORS[0], 2.0),
               _line("rotation [rad]", JOINT_COLORS[1], 1.5)]
@@ -374,7 +374,8 @@ def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool, pid
     label = "measured" if final else "measured so far"
     extra = ""
     pose = [(name, key, unit) for name, key, unit in (
-        ("hand position error, final", "position_error_final", " m"), ("hand position error, RMS", "position_error_rms", " m"),
+        ("hand position error, final", "position_error_final", " m"),
+        ("hand position error, RMS", "position_error_rms", " m"),
         ("hand rotation error, final", "rotation_error_final", " rad")) if measured.get(key) is not None]
     if pose:
         extra = "\n\n| task space | " + label + " |\n|---|---|\n" + "\n".join(

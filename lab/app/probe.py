@@ -66,7 +66,7 @@ class ProbeClient:
         finally:
             self._thread.join(timeout=5)
 
-    def __enter__(self) -> "ProbeClient":
+    def __enter__(self) -> ProbeClient:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -234,7 +234,8 @@ class RobotView:
         self._trail_handle = None
         self._trail_drawn = 0
         self._run_id: int | None = None
-        bounds = urdf.scene.bounds if urdf.scene is not None and len(urdf.scene.geometry) else np.array([[-0.5] * 3, [0.5] * 3])
+        has_meshes = urdf.scene is not None and len(urdf.scene.geometry)
+        bounds = urdf.scene.bounds if has_meshes else np.array([[-0.5] * 3, [0.5] * 3])
         self.bounds = np.asarray(bounds, dtype=float)
         self._floor = scene.add_grid(f"{prefix}/grid", width=4.0, height=4.0, cell_size=0.1, section_size=0.5,
                                      position=(0.0, 0.0, float(min(self.bounds[0, 2], 0.0)) - 1e-3))

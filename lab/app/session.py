@@ -28,7 +28,8 @@ import threading
 import time
 from collections import deque
 from concurrent.futures import Executor, ThreadPoolExecutor
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
+from collections.abc import Callable
 
 import numpy as np
 
@@ -158,7 +159,8 @@ def divergence_notice(built: Built, status) -> str:
         fastest = max(math.hypot(re, im) for re, im in th["closed_loop_poles"])
         if fastest * lesson.dt > 0.5:
             cause = (f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
-                     f"(fastest pole |s| = {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; keep it well below 1)")
+                     f"(fastest pole |s| = {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; "
+                     f"keep it well below 1)")
     if cause is None:
         kd = np.atleast_1d(np.asarray(c.kd, dtype=float))
         if lesson.velocity == "finite_difference" and np.any(kd * lesson.dt > 0.5 * _min_inertia(built)):
@@ -190,7 +192,7 @@ class Session:
         *,
         jobs: Executor | None = None,
         runs: Executor | None = None,
-        on_tick: Callable[["Session"], None] | None = None,
+        on_tick: Callable[[Session], None] | None = None,
         analysis: bool = True,
         tick: float = TICK,
     ) -> None:
@@ -227,7 +229,7 @@ class Session:
 
     # --- lifecycle ------------------------------------------------------------------
 
-    def start(self) -> "Session":
+    def start(self) -> Session:
         self._thread.start()
         return self
 
