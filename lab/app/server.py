@@ -16,6 +16,7 @@ import os
 import sys
 import threading
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
@@ -77,6 +78,8 @@ class LabServer:
         # every tab's simulation thread, the drawing and viser's event loop share one GIL:
         # hand it over every 1 ms (default 5 ms) so a slider event waits less for it
         sys.setswitchinterval(SWITCH_INTERVAL)
+        # a tab that closes while it is being drawn: viser warns for every message it drops
+        warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection")
         self.jobs = ThreadPoolExecutor(ANALYSIS_WORKERS, thread_name_prefix="lab-analysis")
         # variants run in other processes: a UR5 variant is ~0.2 s of CPU, and in this
         # process it would hold the GIL that every tab's simulation thread needs
