@@ -158,6 +158,9 @@ def root_locus_ki(M: float, b: float, kp: float, kd: float, ki: float, ki_max: f
     gains = np.linspace(0.0, top, n)
     rl = control.root_locus_map(loop_transfer_ki(M, b, kp, kd), gains)
     roots = np.asarray(rl.loci)  # (k, 3)
+    # at Ki = 0 the loci start on the open-loop poles; a double pole there (critical
+    # damping) comes back split by round-off, so take the open-loop poles themselves
+    roots[gains == 0.0] = np.sort_complex(np.roots([M, b + kd, kp, 0.0]))
     unstable = np.max(roots.real, axis=1) > 0.0
     crossing = None
     if unstable.any():

@@ -52,9 +52,10 @@ def lyapunov(log, kp, dynamics) -> np.ndarray | None:
     V = 0.5 * np.einsum("ij,j,ij->i", e, kp, e)
     if dynamics.scalar:
         V += 0.5 * dynamics.M * qdot[:, 0] ** 2
-    else:
-        for i in range(log.n):
-            V[i] += 0.5 * qdot[i] @ dynamics.mass_matrix(log.q[i]) @ qdot[i]
+    else:  # 1/2 qdot^T M(q) qdot is the kinetic energy: one pinocchio call per sample
+        ke = dynamics.kinetic_energy
+        q = log.q
+        V += np.fromiter((ke(q[i], qdot[i]) for i in range(log.n)), float, log.n)
     return V
 
 

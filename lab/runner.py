@@ -171,16 +171,41 @@ class RunResult(NamedTuple):
     metrics: dict[str, Any]
 
 
-def likely_cause(built: Built, th: dict[str, Any]) -> str:
-    """A one-line guess at why a run diverged, for the student."""
-    c, lesson = built.controller, built.lesson
-    ki, bound = float(np.max(getattr(c, "ki", 0.0))), th.get("ki_bound")
-    if bound is not None and ki > bound:
-        return f"Ki = {ki:.4g} is above the Routh bound (b + Kd) Kp / M = {bound:.4g}"
-    fastest = np.max(np.sqrt(np.asarray(c.kp, dtype=float))) if built.plant.scalar is False else math.sqrt(c.kp)
-    if lesson.dt * max(fastest, 1e-9) > 0.2:
-        return f"the servo period dt = {lesson.dt:g} s is too long for these gains (sqrt(Kp) dt = {lesson.dt * fastest:.2g})"
-    return "the gains or the model error make the closed loop unstable"
+def _min_inertia(built: Built) -> float:
+    dyn = built.plant.dyn
+    if dyn.scalar:
+        return float(dyn.M)
+    return float(np.min(np.diag(dyn.mass_matrix(np.asarray(built.robot.q_home, dtype=float)))))
+
+
+def likely_cause(built: Built, th: dict[str, Any], reason: str | None = None) -> str:
+    """A one-line guess, in the chapter's terms, at why a run diverged (CLI and browser alike)."""
+    lesson, c = built.lesson, built.controller
+    ki = float(np.max(np.atleast_1d(getattr(c, "ki", 0.0))))
+    bound = th.get("ki_bound")
+    if lesson.controller.type in ("pid", "computed_torque") and bound is not None and ki > bound:
+        return (f"Ki = {ki:.4g} is above the Routh bound (b + Kd) Kp / M = {bound:.4g}: "
+                f"two closed-loop poles are in the right half-plane")
+    if th.get("rhp_poles"):
+        return f"{th['rhp_poles']} closed-loop poles are in the right half-plane (Routh)"
+    kp = np.atleast_1d(np.asarray(c.kp, dtype=float))
+    if th.get("closed_loop_poles"):
+        fastest = max(math.hypot(re, im) for re, im in th["closed_loop_poles"])
+    elif lesson.controller.type == "task_space":
+        fastest = 0.0  # task gains: no joint-space pole to compare with dt
+    else:
+        fastest = float(np.sqrt(np.max(kp) / (1.0 if lesson.controller.type == "computed_torque"
+                                               else _min_inertia(built))))
+    if fastest * lesson.dt > 0.5:
+        return (f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
+                f"(fastest pole |s| ~ {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; keep it well below 1)")
+    kd = np.atleast_1d(np.asarray(c.kd, dtype=float))
+    if (lesson.controller.type in ("pd", "pid") and lesson.velocity == "finite_difference"
+            and np.any(kd * lesson.dt > 0.5 * _min_inertia(built))):
+        return (f"Kd is too large for the servo period dt = {lesson.dt * 1e3:g} ms "
+                f"(the finite-difference velocity makes the loop unstable)")
+    return ((reason or "the state left the sane range")
+            + "; check the gains against the servo period, the torque limit and the model error")
 
 
 def metrics_of(built: Built) -> dict[str, Any]:
@@ -200,7 +225,7 @@ def metrics_of(built: Built) -> dict[str, Any]:
     th = theory(built)
     out.update(th)
     if sim.status.diverged:
-        out["diverge_hint"] = likely_cause(built, th)
+        out["diverge_hint"] = likely_cause(built, th, sim.status.reason)
     return out
 
 

@@ -62,4 +62,4 @@ def test_lyapunov_uses_the_mass_matrix():
     q, v = np.array([0.1, 0.7]), np.array([1.0, -2.0])
     log.append(0.0, q, q, v, np.zeros(2))
     V = lyapunov(log, [3.0, 3.0], dyn)
-    assert V[0] == pytest.approx(dyn.kinetic_energy(q, v), rel=1e-12)  # e = 0: all kinetic
+    assert V[0] == pytest.approx(0.5 * v @ dyn.mass_matrix(q) @ v, rel=1e-12)  # e = 0: all kinetic

@@ -37,7 +37,7 @@ from lab import analysis
 from lab.exceptions import LabError
 from lab.lessons import Lesson
 from lab.metrics import step_metrics
-from lab.runner import Built, build, metrics_of, run_one, theory
+from lab.runner import Built, build, likely_cause, metrics_of, run_one, theory
 
 TICK = 1.0 / 30.0  # [s] one simulation chunk and one frame (the 3D view updates at 30 Hz)
 MAX_LAG = 0.25  # [s] of simulated time behind the wall clock before the run re-anchors
@@ -139,48 +139,13 @@ def _scalar_mb(built: Built) -> tuple[float, float] | None:
 
 
 def divergence_notice(built: Built, status) -> str:
-    """One line: when the run diverged and the likely cause, in the chapter's terms."""
-    lesson = built.lesson
+    """One line: when the run diverged and the likely cause (the same words as `lab run`)."""
     t = status.t_diverged if status.t_diverged is not None else float("nan")
-    cause = None
     try:
-        th = theory(built)
+        cause = likely_cause(built, theory(built), status.reason)
     except Exception:  # the notice must never fail
-        th = {}
-    c = built.controller
-    ki = float(np.max(np.atleast_1d(getattr(c, "ki", 0.0))))
-    bound = th.get("ki_bound")
-    if lesson.controller.type in ("pid", "computed_torque") and bound is not None and ki > bound:
-        cause = (f"Ki = {ki:.3g} is above the Routh bound {bound:.3g} = (b + Kd) Kp / M: "
-                 f"two closed-loop poles are in the right half-plane")
-    elif th.get("rhp_poles"):
-        cause = f"{th['rhp_poles']} closed-loop poles are in the right half-plane (Routh)"
-    elif th.get("closed_loop_poles"):
-        fastest = max(math.hypot(re, im) for re, im in th["closed_loop_poles"])
-        if fastest * lesson.dt > 0.5:
-            cause = (f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
-                     f"(fastest pole |s| = {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; "
-                     f"keep it well below 1)")
-    if cause is None:
-        kd = np.atleast_1d(np.asarray(c.kd, dtype=float))
-        if lesson.velocity == "finite_difference" and np.any(kd * lesson.dt > 0.5 * _min_inertia(built)):
-            cause = (f"Kd is too large for the servo period dt = {lesson.dt * 1e3:g} ms "
-                     f"(finite-difference velocity makes the loop unstable)")
-        else:
-            cause = (status.reason or "the state left the sane range") + \
-                "; check the gains against the servo period, the torque limit and the model error"
+        cause = status.reason or "the state left the sane range"
     return f"Run diverged at t = {t:.3f} s. Likely cause: {cause}."
-
-
-def _min_inertia(built: Built) -> float:
-    dyn = built.plant.dyn
-    if dyn.scalar:
-        return float(dyn.M)
-    try:
-        M = dyn.mass_matrix(np.asarray(built.robot.q_home, dtype=float))
-        return float(np.min(np.diag(M)))
-    except Exception:
-        return 1.0
 
 
 class Session:
