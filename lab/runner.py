@@ -184,7 +184,7 @@ def likely_cause(built: Built, th: dict[str, Any], reason: str | None = None) ->
     ki = float(np.max(np.atleast_1d(getattr(c, "ki", 0.0))))
     bound = th.get("ki_bound")
     if lesson.controller.type in ("pid", "computed_torque") and bound is not None and ki > bound:
-        return (f"Ki = {ki:.4g} is above the Routh bound (b + Kd) Kp / M = {bound:.4g}: "
+        return (f"Ki = {ki:.4g} is above the Routh bound {bound:.4g} = (b + Kd) Kp / M: "
                 f"two closed-loop poles are in the right half-plane")
     if th.get("rhp_poles"):
         return f"{th['rhp_poles']} closed-loop poles are in the right half-plane (Routh)"
