@@ -21,7 +21,7 @@ import pytest
 
 from lab.app.session import COMPLETE, DIVERGED, PAUSED, RUNNING, Session
 from lab.lessons import MAX_PRESET_BYTES, lesson_from_text, load_lesson
-from lab.runner import csv_text, run_one
+from lab.runner import build, csv_text, run_one
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -476,6 +476,11 @@ def test_dragging_the_target_moves_the_hand(session_factory):
         pin.framesForwardKinematics(robot.model, data, s.frame().q)
         hand = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation
         assert np.linalg.norm(hand - target) < 0.01, controller
+        saved = s.saved_lesson()  # "Save settings" keeps the dragged target as a fixed pose
+        assert saved.reference.type == "se3_fixed"
+        np.testing.assert_allclose(saved.reference.position, target, atol=1e-12)
+        again = build(lesson_from_text(saved.to_toml(), "saved.toml")).se3_ref(0.0).X
+        np.testing.assert_allclose(again.rotation, X0.rotation, atol=1e-9)
         s.reset()  # back to the lesson's own motion
         assert s.se3_target is None
 

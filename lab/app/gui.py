@@ -548,7 +548,7 @@ class TabApp:
             self._say(text)
 
     def _on_save_toml(self, event) -> None:
-        lesson = self.session.lesson
+        lesson = self.session.saved_lesson()  # a dragged target is saved as an se3_fixed reference
         self.client.send_file_download(f"{lesson.id}.toml", lesson.to_toml().encode("utf-8"), save_immediately=True)
 
     def _on_save_csv(self, event) -> None:

@@ -310,6 +310,21 @@ class Session:
             self._force_step = self.state == RUNNING
             self._changed()
 
+    def saved_lesson(self) -> Lesson:
+        """The current settings as a lesson; a dragged target is kept as an se3_fixed reference."""
+        import pinocchio as pin
+
+        with self.lock:
+            lesson, target = self.lesson, self.se3_target
+        if target is None:
+            return lesson
+        X = target.X_end
+        return lesson.apply({
+            "reference.type": "se3_fixed",
+            "reference.position": [float(v) for v in X.translation],
+            "reference.rpy": [float(v) for v in pin.rpy.matrixToRpy(X.rotation)],
+        })
+
     def set_speed(self, speed: float) -> None:
         with self._cond:
             if self._closed:
