@@ -22,17 +22,13 @@ import pytest
 from lab.app.session import COMPLETE, DIVERGED, PAUSED, RUNNING, Session
 from lab.lessons import MAX_PRESET_BYTES, lesson_from_text, load_lesson
 from lab.runner import build, csv_text, run_one
+from tests.conftest import wait_until as _wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def wait_until(predicate, timeout: float = 10.0, period: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()
+    return _wait_until(predicate, timeout, period)
 
 
 @pytest.fixture

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import wait_until as _wait_until
+
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,13 +42,8 @@ def _need_chromium() -> None:
         pytest.skip(problem)
 
 
-def wait_until(predicate, timeout: float = 20.0, period: float = 0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()
+def wait_until(predicate, timeout: float = 20.0, period: float = 0.02) -> bool:
+    return _wait_until(predicate, timeout, period)
 
 
 @pytest.fixture(scope="module")
@@ -191,6 +188,7 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
     tab = open_tab()
     lesson = tab.session.lesson
     assert lesson.id == "pd-horizontal"
+    tab.session.reset()  # start the 5 s run afresh so a slow machine still has time left after the change
     assert wait_until(lambda: tab.session.frame().t > 0.3)
     thumb = tab.slider_thumb("Kp")
     thumb.focus()
@@ -200,7 +198,8 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
         "the slider never reached the running controller"
     t_change = tab.session.frame().t
     assert tab.session.state == "running" and t_change > 0.3  # no reset: the run went on
-    assert wait_until(lambda: tab.session.frame().t > t_change + 1.0)
+    assert t_change + 1.0 < lesson.duration, f"the slider took until t = {t_change:.2f} s to arrive"
+    assert wait_until(lambda: tab.session.frame().t > t_change + 1.0, timeout=30)
     # the simulation changed: its error is not the one of the preset Kp any more
     before = run_one(lesson)  # Kp = 10 from t = 0
     f = tab.session.frame()

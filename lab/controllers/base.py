@@ -113,3 +113,19 @@ class Controller(ABC):
     @abstractmethod
     def compute(self, t: float, sensed: Sensed, ref: Reference):
         """The torque command tau (before the actuator's limit) at time t."""
+
+
+class IntegralController(Controller):
+    """A controller with an error integral: the PID part shared by pid and computed_torque."""
+
+    def __init__(self, nv, scalar, dt, anti_windup="none", e_int_max=None, **gains) -> None:
+        super().__init__(nv, scalar, dt, **gains)
+        self.e_int = ErrorIntegral(nv, scalar, anti_windup, e_int_max)
+
+    def reset(self) -> None:
+        self.e_int.reset()
+
+    def errors(self, sensed: Sensed, ref: Reference):
+        """(e, edot, e_int) of Figure 11.15, the integral updated by e dt."""
+        e = ref.q - sensed.q
+        return e, ref.qdot - sensed.qdot, self.e_int.update(e, self.dt, sensed.saturated)

@@ -9,25 +9,19 @@ e'' + Kd e' + Kp e + Ki int(e) = 0 whatever the robot's inertia.
 
 from __future__ import annotations
 
-from lab.controllers.base import Controller, ErrorIntegral, Reference, Sensed
+from lab.controllers.base import IntegralController, Reference, Sensed
 
 
-class ComputedTorque(Controller):
+class ComputedTorque(IntegralController):
     name = "computed_torque"
     uses_model = True
 
     def __init__(self, nv, scalar, dt, model, anti_windup="none", e_int_max=None, **gains) -> None:
-        super().__init__(nv, scalar, dt, **gains)
+        super().__init__(nv, scalar, dt, anti_windup, e_int_max, **gains)
         self.model = model
-        self.e_int = ErrorIntegral(nv, scalar, anti_windup, e_int_max)
-
-    def reset(self) -> None:
-        self.e_int.reset()
 
     def compute(self, t: float, sensed: Sensed, ref: Reference):
-        e = ref.q - sensed.q
-        edot = ref.qdot - sensed.qdot
-        e_int = self.e_int.update(e, self.dt, sensed.saturated)
+        e, edot, e_int = self.errors(sensed, ref)
         qddot_cmd = ref.qddot + self.kp * e + self.ki * e_int + self.kd * edot
         tau = self.model.inverse(sensed.q, sensed.qdot, qddot_cmd)
         self.e_int.note_command(tau)
