@@ -281,3 +281,36 @@ def test_screenshot_of_every_lesson(open_tab, lab_server):
         render = tab.app.client.get_render(300, 400, transport_format="png", timeout=30)
         assert render[..., :3].std() > 5.0, f"{lesson.id}: the 3D view is blank"
         tab.screenshot(f"lesson-{i + 1:02d}-{lesson.id}")
+
+
+def test_moving_the_target_moves_the_arm_in_the_browser(open_tab):
+    """Task space: the target moved through the server API; the hand follows it, and the
+    3D view in the browser ends on a different pose than the lesson's own motion."""
+    import pinocchio as pin
+
+    tab = open_tab()
+    tab.pick("Lesson", _lesson_label(tab, "task-space"))
+    assert wait_until(lambda: tab.session.lesson.id == "task-space", timeout=15)
+    s = tab.session
+
+    def finish_and_render():
+        assert wait_until(lambda: s.state == "complete", timeout=60)
+        time.sleep(1.0)  # let the last pose reach the browser
+        return tab.app.client.get_render(300, 400, transport_format="png", timeout=30)[..., :3].astype(float)
+
+    s.reset()
+    own = finish_and_render()
+    s.reset()
+    assert wait_until(lambda: s.frame().t > 0.3, timeout=30)
+    X_end = s.se3_reference()(10.0).X
+    target = X_end.translation + np.array([0.0, 0.12, -0.12])
+    x, y, z, w = pin.Quaternion(X_end.rotation).coeffs()
+    s.set_target(target, [w, x, y, z])
+    moved = finish_and_render()
+    robot = s.built.robot
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, s.frame().q)
+    hand = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation
+    assert np.linalg.norm(hand - target) < 0.01  # the arm followed the moved target
+    assert np.abs(moved - own).mean() > 0.5, "the browser's 3D view did not show the arm move"
+    tab.screenshot("04-target-moved")
