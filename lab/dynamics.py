@@ -88,11 +88,6 @@ class SingleJointDynamics:
         # dU/dq = A cos q + B sin q, zero at q = 0
         return self.A * math.sin(q) - self.B * (math.cos(q) - 1.0)
 
-    @property
-    def mgr(self) -> float:
-        """Amplitude of the gravity torque, m g r in Eq. 11.21 [N m]."""
-        return math.hypot(self.A, self.B)
-
 
 _PROBE_ANGLES = (-2.0, -0.7, 0.3, 1.1, 2.9)
 

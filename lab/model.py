@@ -32,10 +32,6 @@ class ModelError:
         if not np.isfinite(self.friction) or self.friction < -1.0 or self.friction > 10.0:
             raise ConfigError(f"model_error.friction: must be in [-1, 10], got {self.friction}")
 
-    @property
-    def exact(self) -> bool:
-        return self.mass == 0.0 and self.com == 0.0 and self.friction == 0.0 and self.gravity
-
 
 def perturbed_model(model: pin.Model, error: ModelError) -> pin.Model:
     """A copy of `model` whose inertias carry `error` (masses scaled, CoM levers scaled)."""

@@ -73,7 +73,7 @@ def make_se3_reference(lesson: Lesson, robot: Robot, q0: np.ndarray):
                                center=r.circle_center)
 
 
-def make_controller(lesson: Lesson, robot: Robot, scalar: bool, dt: float | None = None, se3_ref=None):
+def make_controller(lesson: Lesson, robot: Robot, scalar: bool, se3_ref=None):
     """(controller, its model) for the lesson's controller settings."""
     spec = lesson.controller
     cls = CONTROLLERS[spec.type]
@@ -97,7 +97,7 @@ def make_controller(lesson: Lesson, robot: Robot, scalar: bool, dt: float | None
         model = controller_model(robot.model, lesson.gravity, ModelError(me.mass, me.com, me.friction, me.gravity),
                                  fast=scalar)
         kwargs["model"] = model
-    return cls(robot.nv, scalar, dt if dt is not None else lesson.dt, **kwargs), model
+    return cls(robot.nv, scalar, lesson.dt, **kwargs), model
 
 
 def build(lesson: Lesson, fast: bool = True) -> Built:
@@ -246,10 +246,10 @@ def run_all(lesson: Lesson) -> dict[str, RunResult]:
 def to_json(lesson: Lesson, runs: dict[str, RunResult], only: str | None = None) -> dict[str, Any]:
     """The `lab run --json` object: base metrics at top level, variants under `variants`."""
     if only is not None:
-        return _clean(runs[only].metrics)
-    out = _clean(runs["base"].metrics)
+        return dict(runs[only].metrics)  # run_one already made the metrics JSON-safe
+    out = dict(runs["base"].metrics)
     if lesson.variants:
-        out["variants"] = {n: _clean(r.metrics) for n, r in runs.items() if n != "base"}
+        out["variants"] = {n: dict(r.metrics) for n, r in runs.items() if n != "base"}
     return out
 
 

@@ -368,24 +368,33 @@ class PoseErrors(NamedTuple):
         return out
 
 
+def pose_error_samples(log, ref: SE3Trajectory, model: pin.Model, frame: int | str, idx=None,
+                       data: pin.Data | None = None) -> np.ndarray:
+    """(len(idx), 2): |p_d - p| [m] and the rotation error angle [rad] at log rows `idx`
+    (default: every row). A row whose q is not finite stays NaN."""
+    fid = frame_id(model, frame)
+    data = data if data is not None else model.createData()
+    idx = np.arange(log.t.size) if idx is None else np.asarray(idx)
+    out = np.full((idx.size, 2), np.nan)
+    for i, k in enumerate(idx):
+        q = np.asarray(log.q[k], dtype=float)
+        if not np.all(np.isfinite(q)):
+            continue
+        pin.forwardKinematics(model, data, q)
+        X_sb = pin.updateFramePlacement(model, data, fid)
+        X_sd = ref(float(log.t[k])).X
+        out[i] = (np.linalg.norm(X_sd.translation - X_sb.translation), rotation_error(X_sb.rotation, X_sd.rotation))
+    return out
+
+
 def pose_errors(log, ref: SE3Trajectory, model: pin.Model, frame: int | str) -> PoseErrors | None:
     """Position and rotation error of the frame along a run log (lab.sim.RunLog: .t, .q).
 
     Kinematics only: `model` may be the plant's or the controller's (model error changes
     inertias, not link lengths). None for an empty log.
     """
-    fid = frame_id(model, frame)
-    data = model.createData()
-    n = log.t.size
-    if n == 0:
+    if log.t.size == 0:
         return None
-    pos = np.empty(n)
-    rot = np.empty(n)
-    for i, (t, q) in enumerate(zip(log.t, log.q)):
-        pin.forwardKinematics(model, data, q)
-        X_sb = pin.updateFramePlacement(model, data, fid)
-        X_sd = ref(float(t)).X
-        pos[i] = np.linalg.norm(X_sd.translation - X_sb.translation)
-        rot[i] = rotation_error(X_sb.rotation, X_sd.rotation)
+    pos, rot = pose_error_samples(log, ref, model, frame).T
     return PoseErrors(float(pos[-1]), float(np.sqrt(np.mean(pos**2))), float(pos.max()),
                       float(rot[-1]), float(np.sqrt(np.mean(rot**2))), float(rot.max()))

@@ -15,11 +15,11 @@ marked diverged with its time; nothing raises out of `step`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from lab.controllers.base import Controller, Sensed
+from lab.controllers.base import Controller, Sensed, joint_value
 from lab.exceptions import ConfigError
 from lab.plant import Plant
 
@@ -80,7 +80,6 @@ class Status:
     diverged: bool = False
     t_diverged: float | None = None
     reason: str | None = None
-    extra: dict = field(default_factory=dict)
 
 
 class Simulation:
@@ -105,14 +104,10 @@ class Simulation:
         self.dt = float(dt)
         self.velocity = velocity
         self.nv = plant.nv
-        self._q0 = self._state(q0)
-        self._qdot0 = self._state(qdot0)
+        self._q0 = joint_value(0.0 if q0 is None else q0, self.nv, plant.scalar)
+        self._qdot0 = joint_value(0.0 if qdot0 is None else qdot0, self.nv, plant.scalar)
         self._capacity = capacity
         self.reset()
-
-    def _state(self, value):
-        arr = np.broadcast_to(np.asarray(0.0 if value is None else value, dtype=float), (self.nv,)).copy()
-        return float(arr[0]) if self.plant.scalar else arr
 
     def reset(self) -> None:
         """Back to the initial state, controller state cleared, log emptied."""

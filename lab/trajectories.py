@@ -13,19 +13,14 @@ import math
 
 import numpy as np
 
-from lab.controllers.base import Reference
-
-
-def _vec(value, nv: int, scalar: bool):
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (nv,)).copy()
-    return float(arr[0]) if scalar else arr
+from lab.controllers.base import Reference, joint_value
 
 
 class SetPoint:
     moving = False
 
     def __init__(self, q, nv: int, scalar: bool) -> None:
-        self.q = _vec(q, nv, scalar)
+        self.q = joint_value(q, nv, scalar)
         zero = 0.0 if scalar else np.zeros(nv)
         self._ref = Reference(self.q, zero, zero)
 
@@ -39,7 +34,7 @@ class Quintic:
     def __init__(self, q0, qf, T: float, nv: int, scalar: bool, t0: float = 0.0) -> None:
         if not T > 0:
             raise ValueError("reference.T: the move time must be positive [s]")
-        self.q0, self.qf = _vec(q0, nv, scalar), _vec(qf, nv, scalar)
+        self.q0, self.qf = joint_value(q0, nv, scalar), joint_value(qf, nv, scalar)
         self.dq = self.qf - self.q0
         self.T, self.t0 = float(T), float(t0)
         self.q = self.qf  # where the move ends
@@ -63,19 +58,15 @@ class Sinusoid:
     moving = True
 
     def __init__(self, center, amplitude, frequency, nv: int, scalar: bool, phase=0.0) -> None:
-        self.c = _vec(center, nv, scalar)
-        self.a = _vec(amplitude, nv, scalar)
+        self.c = joint_value(center, nv, scalar)
+        self.a = joint_value(amplitude, nv, scalar)
         self.w = 2.0 * math.pi * np.asarray(frequency, dtype=float)
-        self.w = _vec(self.w, nv, scalar)
-        self.phase = _vec(phase, nv, scalar)
+        self.w = joint_value(self.w, nv, scalar)
+        self.phase = joint_value(phase, nv, scalar)
         self.scalar = scalar
         self.q = self.c
 
     def __call__(self, t: float) -> Reference:
-        if self.scalar:
-            arg = self.w * t + self.phase
-            s, c = math.sin(arg), math.cos(arg)
-        else:
-            arg = self.w * t + self.phase
-            s, c = np.sin(arg), np.cos(arg)
+        arg = self.w * t + self.phase
+        s, c = (math.sin(arg), math.cos(arg)) if self.scalar else (np.sin(arg), np.cos(arg))
         return Reference(self.c + self.a * s, self.a * self.w * c, -self.a * self.w * self.w * s)

@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from lab.se3 import pose_error_samples
+
 MAX_POINTS = 250  # samples per live curve: enough for the eye, small to send at 4 Hz
 MAX_POINTS_MULTI = 150  # the same with several joints (a UR5 plot has 6 to 10 curves)
 JOINT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -110,25 +112,6 @@ def _bound(live: np.ndarray, overlays_y: list[tuple[bool, np.ndarray]]) -> float
     return 3.0 * max(max(parts), 1e-6)
 
 
-def pose_error_series(log, ref, model, frame_id: int, idx: np.ndarray, data=None) -> np.ndarray:
-    """(len(idx), 2): |p_d - p| [m] and the rotation error angle [rad] at log rows idx."""
-    import pinocchio as pin
-
-    from lab.se3 import rotation_error
-
-    data = data if data is not None else model.createData()
-    out = np.full((idx.size, 2), np.nan)
-    for i, k in enumerate(idx):
-        q = np.asarray(log.q[k], dtype=float)
-        if not np.all(np.isfinite(q)):
-            continue
-        pin.forwardKinematics(model, data, q)
-        X_sb = pin.updateFramePlacement(model, data, frame_id)
-        X_sd = ref(float(log.t[k])).X
-        out[i] = (np.linalg.norm(X_sd.translation - X_sb.translation), rotation_error(X_sb.rotation, X_sd.rotation))
-    return out
-
-
 class PoseErrorCache:
     """The hand's pose error on the grid, computed once per sample against the target of the moment."""
 
@@ -145,8 +128,8 @@ class PoseErrorCache:
             self.values[:] = np.nan
         m = int(np.searchsorted(self.grid.idx, log.n))
         if ref is not None and m > self.done:
-            self.values[self.done:m] = pose_error_series(log, ref, self.model, self.fid, self.grid.idx[self.done:m],
-                                                         self.data)
+            self.values[self.done:m] = pose_error_samples(log, ref, self.model, self.fid, self.grid.idx[self.done:m],
+                                                          self.data)
         self.done = max(self.done, m)
         return self.values
 
@@ -165,18 +148,24 @@ def pose_error_plot(grid: TimeGrid, values: np.ndarray, overlays: list[Overlay])
     return PlotData(("pose_error", tuple(o.name for o in used)), tuple(series), tuple(data))
 
 
+def _joint_lines(grid: TimeGrid, values: np.ndarray, n: int, nv: int, name: str):
+    """(series, data, live): the time axis and one live line per joint of `values` (n, nv)."""
+    series: list = [{"label": "t [s]"}]
+    data: list = [grid.t]
+    live = grid.live(values, n)
+    for j in range(nv):
+        series.append(_line(joint_label(name, j, nv), JOINT_COLORS[j % len(JOINT_COLORS)]))
+        data.append(live[:, j])
+    return series, data, live
+
+
 def error_plot(grid: TimeGrid, log, nv: int, overlays: list[Overlay]) -> PlotData:
     """e = q_d - q per joint, live; the variants' errors overlaid (dashed).
 
     One joint: every curve is e itself. Several joints: the variants (which may even have
     another robot) are compared by |e|, drawn with the live |e| in black.
     """
-    series = [{"label": "t [s]"}]
-    data = [grid.t]
-    live = grid.live(log.e, log.n)
-    for j in range(nv):
-        series.append(_line(joint_label("e", j, nv), JOINT_COLORS[j % len(JOINT_COLORS)]))
-        data.append(live[:, j])
+    series, data, live = _joint_lines(grid, log.e, log.n, nv, "e")
     if overlays and nv > 1:
         series.append(_line("|e|", "#000000", 2.0))
         data.append(np.linalg.norm(live, axis=1))
@@ -196,12 +185,7 @@ def error_plot(grid: TimeGrid, log, nv: int, overlays: list[Overlay]) -> PlotDat
 
 def torque_plot(grid: TimeGrid, log, nv: int, torque_limit) -> PlotData:
     """tau per joint, with the torque limit(s) drawn as red dashed lines at +-limit."""
-    series = [{"label": "t [s]"}]
-    data = [grid.t]
-    live = grid.live(log.tau, log.n)
-    for j in range(nv):
-        series.append(_line(joint_label("tau", j, nv), JOINT_COLORS[j % len(JOINT_COLORS)]))
-        data.append(live[:, j])
+    series, data, live = _joint_lines(grid, log.tau, log.n, nv, "tau")
     limits: list[float] = []
     if torque_limit is not None:
         limits = sorted({float(x) for x in np.atleast_1d(np.asarray(torque_limit, dtype=float))})[:3]

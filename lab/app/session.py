@@ -224,14 +224,8 @@ class Session:
     # --- controls -------------------------------------------------------------------
 
     def play(self) -> None:
-        with self._cond:
-            if self._closed:
-                return
-            if self.state in (COMPLETE, DIVERGED):
-                self._restart_locked()
-            self.state = RUNNING
-            self._anchor()
-            self._changed()
+        """Run on; a finished or diverged run starts again."""
+        self._start_running(always_restart=False)
 
     def pause(self) -> None:
         with self._cond:
@@ -244,10 +238,14 @@ class Session:
 
     def reset(self) -> None:
         """Back to t = 0 with the current settings, and run."""
-        with self._cond:
+        self._start_running(always_restart=True)
+
+    def _start_running(self, always_restart: bool) -> None:
+        with self._cond:  # the state is read under the lock: a run may finish meanwhile
             if self._closed:
                 return
-            self._restart_locked()
+            if always_restart or self.state in (COMPLETE, DIVERGED):
+                self._restart_locked()
             self.state = RUNNING
             self._anchor()
             self._changed()
@@ -675,7 +673,7 @@ class Session:
 
         def job() -> None:
             try:
-                m = _final_metrics(frozen)
+                m = metrics_of(frozen)
             except Exception as exc:
                 _report(exc)
                 return
@@ -695,7 +693,7 @@ POSE_POINTS = 250  # samples of a variant's hand pose error (forward kinematics 
 
 def _pose_series(result) -> tuple[np.ndarray, np.ndarray] | None:
     """A task-space variant's hand pose error over time, for the overlay (None in joint space)."""
-    from lab.app.plots import pose_error_series
+    from lab.se3 import pose_error_samples
 
     try:
         b = build(result.lesson)
@@ -703,27 +701,10 @@ def _pose_series(result) -> tuple[np.ndarray, np.ndarray] | None:
             return None
         idx = np.arange(0, result.log.n, max(1, result.log.n // POSE_POINTS))
         fid = b.robot.model.getFrameId(b.robot.ee_frame)
-        return result.log.t[idx], pose_error_series(result.log, b.se3_ref, b.robot.model, fid, idx)
+        return result.log.t[idx], pose_error_samples(result.log, b.se3_ref, b.robot.model, fid, idx)
     except Exception as exc:
         _report(exc)
         return None
-
-
-def _final_metrics(built: Built) -> dict[str, Any]:
-    """The completed run's metrics: `metrics_of` (what `lab run` prints), except that with
-    several joints the Lyapunov V is left out unless the lesson plots it: V needs M(q) at
-    every servo cycle (~50 ms of this process's GIL for a 4 s UR5 run)."""
-    lesson = built.lesson
-    if built.plant.scalar or "lyapunov" in lesson.plots:
-        return metrics_of(built)
-    from lab.metrics import measure
-
-    out = measure(built.sim.log, built.sim.status, setpoint=lesson.reference.type == "setpoint", kp=0.0,
-                  dynamics=built.plant.dyn, dt=lesson.dt)
-    if lesson.controller.type == "task_space":  # joint errors against a dummy q_d mean nothing
-        out.update(dict.fromkeys(["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error"]))
-    out.update(theory(built))
-    return out
 
 
 class _FinishedSim(NamedTuple):

@@ -35,6 +35,12 @@ class Reference(NamedTuple):
 ANTI_WINDUP = ("none", "clamp", "conditional")
 
 
+def joint_value(value, nv: int, scalar: bool):
+    """One value or one per joint -> a float (one-joint robot) or an array (nv,)."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (nv,)).copy()
+    return float(arr[0]) if scalar else arr
+
+
 def as_gain(name: str, value, nv: int, scalar: bool):
     """A gain as a float (one joint) or an array (nv,), checked for sign and size."""
     arr = np.atleast_1d(np.asarray(value, dtype=float))
@@ -42,8 +48,7 @@ def as_gain(name: str, value, nv: int, scalar: bool):
         raise InvalidGain(f"controller.{name}: give one value or {nv} (one per joint), got {arr.size}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > MAX_GAIN):
         raise InvalidGain(f"controller.{name}: must be in [0, {MAX_GAIN:g}], got {value}")
-    arr = np.broadcast_to(arr, (nv,)).copy()
-    return float(arr[0]) if scalar else arr
+    return joint_value(arr, nv, scalar)
 
 
 class ErrorIntegral:
