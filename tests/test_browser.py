@@ -188,8 +188,11 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
     tab = open_tab()
     lesson = tab.session.lesson
     assert lesson.id == "pd-horizontal"
-    tab.session.reset()  # start the 5 s run afresh so a slow machine still has time left after the change
-    assert wait_until(lambda: tab.session.frame().t > 0.3)
+    # Slow the run to 0.1x while the key press travels through the browser, so the change
+    # lands early in the step response, where the error is large, even on a slow machine.
+    tab.session.set_speed(0.1)
+    tab.session.reset()
+    assert wait_until(lambda: tab.session.frame().t > 0.05)
     thumb = tab.slider_thumb("Kp")
     thumb.focus()
     thumb.press("End")  # Kp to the top of its range
@@ -197,14 +200,18 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
     assert wait_until(lambda: tab.session.built.controller.kp == top, timeout=10), \
         "the slider never reached the running controller"
     t_change = tab.session.frame().t
-    assert tab.session.state == "running" and t_change > 0.3  # no reset: the run went on
+    tab.session.set_speed(1.0)
+    assert tab.session.state == "running" and t_change > 0.05  # no reset: the run went on
     assert t_change + 1.0 < lesson.duration, f"the slider took until t = {t_change:.2f} s to arrive"
     assert wait_until(lambda: tab.session.frame().t > t_change + 1.0, timeout=30)
     # the simulation changed: its error is not the one of the preset Kp any more
     before = run_one(lesson)  # Kp = 10 from t = 0
     f = tab.session.frame()
-    k = np.searchsorted(f.log.t, t_change + 0.5)
-    assert abs(f.log.e[k, 0] - before.log.e[k, 0]) > 1e-3
+    window = slice(np.searchsorted(f.log.t, t_change + 0.2), np.searchsorted(f.log.t, t_change + 1.0))
+    gap = np.abs(f.log.e[window, 0] - before.log.e[window, 0]).max()
+    scale = np.abs(before.log.e[window, 0]).max()
+    assert gap > max(1e-3, 0.1 * scale), \
+        f"the error barely changed (by {gap:.2g} rad) after Kp moved at t = {t_change:.2f} s"
     # and the browser's error plot shows the new run, not the old one
     assert wait_until(lambda: (d := tab.uplot_data("error")) is not None and
                       sum(v is not None for v in d[1]) > 0 and
