@@ -20,16 +20,40 @@ CASES = [
     # (label, lesson, overrides)
     ("single_joint PID", "pid-routh", {}),
     ("single_joint PID (pinocchio path, no float fast path)", "pid-routh", {"_slow": True}),
-    ("planar_2r computed torque", "multi-joint",
-     {"robot": "planar_2r", "torque_limit": None, "controller.type": "computed_torque", "controller.kp": 100.0,
-      "controller.kd": 20.0, "controller.ki": 0.0, "reference.q": [0.5, 0.5], "initial.q": [0.0, 0.0]}),
+    (
+        "planar_2r computed torque",
+        "multi-joint",
+        {
+            "robot": "planar_2r",
+            "torque_limit": None,
+            "controller.type": "computed_torque",
+            "controller.kp": 100.0,
+            "controller.kd": 20.0,
+            "controller.ki": 0.0,
+            "reference.q": [0.5, 0.5],
+            "initial.q": [0.0, 0.0],
+        },
+    ),
     ("UR5 decentralized PID", "multi-joint", {}),
-    ("UR5 computed torque", "multi-joint", {"controller.type": "computed_torque", "controller.kp": 400.0,
-                                             "controller.kd": 40.0, "controller.ki": 1000.0}),
-    ("Panda computed torque", "multi-joint",
-     {"robot": "panda", "torque_limit": None, "controller.type": "computed_torque", "controller.kp": 400.0,
-      "controller.kd": 40.0, "controller.ki": 0.0, "reference.q": [0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5],
-      "initial.q": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}),
+    (
+        "UR5 computed torque",
+        "multi-joint",
+        {"controller.type": "computed_torque", "controller.kp": 400.0, "controller.kd": 40.0, "controller.ki": 1000.0},
+    ),
+    (
+        "Panda computed torque",
+        "multi-joint",
+        {
+            "robot": "panda",
+            "torque_limit": None,
+            "controller.type": "computed_torque",
+            "controller.kp": 400.0,
+            "controller.kd": 40.0,
+            "controller.ki": 0.0,
+            "reference.q": [0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5],
+            "initial.q": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+        },
+    ),
 ]
 
 
@@ -53,7 +77,9 @@ def main() -> None:
     for label, lesson_id, overrides in CASES:
         print(f"  {label:55s} {real_time_factor(lesson_id, overrides):7.1f}x real time")
     start = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "lab.cli", "check"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "lab.cli", "check"], check=False, cwd=ROOT, capture_output=True, text=True
+    )
     wall = time.perf_counter() - start
     print(f"  lab check, every lesson: {wall:.1f} s wall, {r.stdout.strip().splitlines()[-1]}")
 

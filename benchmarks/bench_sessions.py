@@ -53,8 +53,13 @@ def _browsers(url: str, n: int, conn) -> None:
 
 
 def _delta(after, before):
-    return (after.sim_advanced - before.sim_advanced, after.wall_running - before.wall_running,
-            after.slips - before.slips, after.step_time - before.step_time, after.tick_time - before.tick_time)
+    return (
+        after.sim_advanced - before.sim_advanced,
+        after.wall_running - before.wall_running,
+        after.slips - before.slips,
+        after.step_time - before.step_time,
+        after.tick_time - before.tick_time,
+    )
 
 
 def bench_tabs(lesson_id: str, n: int, window: float, lite: bool = False) -> dict:
@@ -120,10 +125,18 @@ def bench_tabs(lesson_id: str, n: int, window: float, lite: bool = False) -> dic
         step_ms = statistics.mean(r[3] for r in rows) / window * 1e3  # ms of stepping per wall s
         tick_ms = statistics.mean(r[4] for r in rows) / window * 1e3
         return {
-            "lesson": lesson_id, "robot": lesson.robot, "tabs": n, "window_s": window,
-            "keep_real_time": sum(keeps), "min_factor": min(factors), "mean_factor": statistics.mean(factors),
-            "slips": sum(slips), "cpu_cores": cpu / wall, "ready_s": t_ready,
-            "step_ms_per_s": step_ms, "draw_ms_per_s": tick_ms,
+            "lesson": lesson_id,
+            "robot": lesson.robot,
+            "tabs": n,
+            "window_s": window,
+            "keep_real_time": sum(keeps),
+            "min_factor": min(factors),
+            "mean_factor": statistics.mean(factors),
+            "slips": sum(slips),
+            "cpu_cores": cpu / wall,
+            "ready_s": t_ready,
+            "step_ms_per_s": step_ms,
+            "draw_ms_per_s": tick_ms,
             "send_kB_per_tab_s": (bytes1 - bytes0) / 1024 / wall / n,
             "latency_ms": sorted(x * 1e3 for x in latencies),
             "callback_latency_ms": sorted(x * 1e3 for x in inside),
@@ -178,12 +191,20 @@ def bench_sessions(lesson_id: str, n: int, window: float) -> dict:
         factors = [sim / w if w > 0 else 0.0 for sim, w, *_ in rows]
         slips = [r[2] for r in rows]
         return {
-            "lesson": lesson_id, "robot": lesson.robot, "tabs": n, "window_s": window,
+            "lesson": lesson_id,
+            "robot": lesson.robot,
+            "tabs": n,
+            "window_s": window,
             "keep_real_time": sum(f >= KEEPS_REAL_TIME and s == 0 for f, s in zip(factors, slips)),
-            "min_factor": min(factors), "mean_factor": statistics.mean(factors), "slips": sum(slips),
-            "cpu_cores": cpu / wall, "ready_s": 0.0,
-            "step_ms_per_s": statistics.mean(r[3] for r in rows) / window * 1e3, "draw_ms_per_s": 0.0,
-            "send_kB_per_tab_s": 0.0, "latency_ms": sorted(x * 1e3 for x in latencies),
+            "min_factor": min(factors),
+            "mean_factor": statistics.mean(factors),
+            "slips": sum(slips),
+            "cpu_cores": cpu / wall,
+            "ready_s": 0.0,
+            "step_ms_per_s": statistics.mean(r[3] for r in rows) / window * 1e3,
+            "draw_ms_per_s": 0.0,
+            "send_kB_per_tab_s": 0.0,
+            "latency_ms": sorted(x * 1e3 for x in latencies),
             "callback_latency_ms": sorted(x * 1e3 for x in latencies),
         }
     finally:
@@ -194,22 +215,27 @@ def bench_sessions(lesson_id: str, n: int, window: float) -> dict:
 def _pct(xs: list[float], p: float) -> float:
     if not xs:
         return float("nan")
-    return xs[min(len(xs) - 1, int(round(p * (len(xs) - 1))))]
+    return xs[min(len(xs) - 1, round(p * (len(xs) - 1)))]
 
 
 def print_row(r: dict) -> None:
     lat, cb = r["latency_ms"], r.get("callback_latency_ms", [])
-    print(f"| {r['robot']} ({r['lesson']}) | {r['tabs']} | {r['keep_real_time']}/{r['tabs']} | "
-          f"{r['min_factor']:.3f} | {r['slips']} | {r['cpu_cores']:.2f} | {r['step_ms_per_s']:.1f} | "
-          f"{r['draw_ms_per_s']:.1f} | {r['send_kB_per_tab_s']:.0f} | "
-          f"{_pct(lat, 0.5):.1f} / {_pct(lat, 0.95):.1f} / {max(lat) if lat else float('nan'):.1f} ({len(lat)}) | "
-          f"{_pct(cb, 0.5):.1f} / {_pct(cb, 0.95):.1f} |", flush=True)
+    print(
+        f"| {r['robot']} ({r['lesson']}) | {r['tabs']} | {r['keep_real_time']}/{r['tabs']} | "
+        f"{r['min_factor']:.3f} | {r['slips']} | {r['cpu_cores']:.2f} | {r['step_ms_per_s']:.1f} | "
+        f"{r['draw_ms_per_s']:.1f} | {r['send_kB_per_tab_s']:.0f} | "
+        f"{_pct(lat, 0.5):.1f} / {_pct(lat, 0.95):.1f} / {max(lat) if lat else float('nan'):.1f} ({len(lat)}) | "
+        f"{_pct(cb, 0.5):.1f} / {_pct(cb, 0.95):.1f} |",
+        flush=True,
+    )
 
 
-HEADER = ("| robot (lesson) | tabs | keep real time | worst factor | slips | CPU cores | "
-          "step ms/s per tab | draw ms/s per tab | sent kB/s per tab | gain latency ms p50 / p95 / max (events) | "
-          "of which callback -> step p50 / p95 |\n"
-          "|---|---|---|---|---|---|---|---|---|---|---|")
+HEADER = (
+    "| robot (lesson) | tabs | keep real time | worst factor | slips | CPU cores | "
+    "step ms/s per tab | draw ms/s per tab | sent kB/s per tab | gain latency ms p50 / p95 / max (events) | "
+    "of which callback -> step p50 / p95 |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|"
+)
 
 
 def main() -> None:
@@ -223,13 +249,19 @@ def main() -> None:
     plan = {args.lesson: args.tabs or SWEEP.get(args.lesson, [1])} if args.lesson else SWEEP
     if args.tabs and not args.lesson:
         plan = {k: args.tabs for k in SWEEP}
-    print(f"# bench_sessions: mode={args.mode}, window={args.window:g} s, {os.cpu_count()} cores, "
-          f"{time.strftime('%Y-%m-%d %H:%M')}", flush=True)
+    print(
+        f"# bench_sessions: mode={args.mode}, window={args.window:g} s, {os.cpu_count()} cores, "
+        f"{time.strftime('%Y-%m-%d %H:%M')}",
+        flush=True,
+    )
     print(HEADER, flush=True)
     for lesson_id, counts in plan.items():
         for n in counts:
-            r = (bench_tabs(lesson_id, n, args.window, args.lite) if args.mode == "tabs"
-                 else bench_sessions(lesson_id, n, args.window))
+            r = (
+                bench_tabs(lesson_id, n, args.window, args.lite)
+                if args.mode == "tabs"
+                else bench_sessions(lesson_id, n, args.window)
+            )
             print_row(r)
 
 

@@ -73,13 +73,17 @@ def references(robot: Robot, q0: np.ndarray) -> dict[str, Callable[[], object]]:
     return {
         "fixed target": lambda: se3.FixedTarget(target),
         "screw motion": lambda: se3.ScrewMotion(X0, target, PRESET["T"]),
-        "circle": lambda: se3.Circle(X0.translation + np.asarray(c["center_offset"]), c["radius"],
-                                     rotation=X0.rotation, frequency=c["frequency"], ramp=c["ramp"]),
+        "circle": lambda: se3.Circle(
+            X0.translation + np.asarray(c["center_offset"]),
+            c["radius"],
+            rotation=X0.rotation,
+            frequency=c["frequency"],
+            ramp=c["ramp"],
+        ),
     }
 
 
-def build(robot: Robot, option: str, se3_ref, q0, model_error: ModelError, ki: float = 0.0,
-          torque_limit=None):
+def build(robot: Robot, option: str, se3_ref, q0, model_error: ModelError, ki: float = 0.0, torque_limit=None):
     dyn = controller_model(robot.model, 9.81, model_error, fast=False)
     gains = {"kp": PRESET["kp"], "kd": PRESET["kd"], "ki": ki}
     if option == "task_space":
@@ -111,8 +115,9 @@ def timing(robot: Robot, option: str, make_ref, q0: np.ndarray, seconds: float):
 
 def accuracy(robot: Robot, option: str, se3_ref, q0, model_error: ModelError, ki: float = 0.0):
     controller, reference, plant = build(robot, option, se3_ref, q0, model_error, ki, PRESET["torque_limit"])
-    sim = Simulation(plant, controller, reference, DT, "finite_difference", q0,
-                     capacity=int(PRESET["duration"] / DT) + 2)
+    sim = Simulation(
+        plant, controller, reference, DT, "finite_difference", q0, capacity=int(PRESET["duration"] / DT) + 2
+    )
     sim.run(PRESET["duration"])
     err = se3.pose_errors(sim.log, se3_ref, robot.model, robot.ee_frame)
     sat = float(np.mean(np.any(np.abs(sim.log.tau) >= np.asarray(PRESET["torque_limit"]) - 1e-9, axis=1)))
@@ -139,10 +144,17 @@ def main() -> None:
             c_us, r_us, rtf = timing(robot, option, make_ref, q0, 3.0)
             print(f"  {ref_name:14s} {label:28s} {c_us:8.1f} us {r_us:7.1f} us {c_us + r_us:5.1f} us {rtf:8.1f}x")
 
-    print("\nSuggested `task-space` preset: kp 100, kd 20, screw motion over 2 s to", PRESET["target_position"],
-          "rpy", [round(x, 3) for x in PRESET["target_rpy"]], "then hold; 4 s; UR5 torque limits")
-    print(f"  {'case':44s} {'pos final':>10s} {'pos rms':>9s} {'pos max*':>9s} {'rot final':>10s} {'rot rms':>9s}"
-          f" {'|tau|max':>9s} {'sat':>5s}")
+    print(
+        "\nSuggested `task-space` preset: kp 100, kd 20, screw motion over 2 s to",
+        PRESET["target_position"],
+        "rpy",
+        [round(x, 3) for x in PRESET["target_rpy"]],
+        "then hold; 4 s; UR5 torque limits",
+    )
+    print(
+        f"  {'case':44s} {'pos final':>10s} {'pos rms':>9s} {'pos max*':>9s} {'rot final':>10s} {'rot rms':>9s}"
+        f" {'|tau|max':>9s} {'sat':>5s}"
+    )
     cases = [
         ("screw", "exact", ModelError(), 0.0),
         ("screw", "mass +30 %", ModelError(mass=0.3), 0.0),
@@ -156,9 +168,11 @@ def main() -> None:
             err, diverged, tau_max, sat = accuracy(robot, option, se3_ref, q0, me, ki)
             name = f"{ref_name}, {label}, {'task_space' if option == 'task_space' else 'IK + CT'}"
             flag = " DIVERGED" if diverged else ""
-            print(f"  {name:44s} {err.position_final * 1e3:7.3f} mm {err.position_rms * 1e3:6.3f} mm"
-                  f" {err.position_max * 1e3:6.3f} mm {err.rotation_final:10.2e} {err.rotation_rms:9.2e}"
-                  f" {tau_max:9.1f} {sat:5.2f}{flag}")
+            print(
+                f"  {name:44s} {err.position_final * 1e3:7.3f} mm {err.position_rms * 1e3:6.3f} mm"
+                f" {err.position_max * 1e3:6.3f} mm {err.rotation_final:10.2e} {err.rotation_rms:9.2e}"
+                f" {tau_max:9.1f} {sat:5.2f}{flag}"
+            )
     print("  * pos max over the whole run; the circle keeps turning to the end, so its 'final' is a tracking error")
 
 

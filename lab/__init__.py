@@ -15,20 +15,32 @@ from typing import Any
 
 from lab.exceptions import LabError, LessonError, RobotLoadError
 from lab.lessons import Lesson, list_lessons, load_lesson
-from lab.runner import CheckResult, RunResult, build, run_all
+from lab.runner import CheckResult, RunResult, build, run_all, run_one
 from lab.runner import check as _check
-from lab.runner import run_one
 
-__all__ = ["CheckResult", "LabError", "Lesson", "LessonError", "RobotLoadError", "RunResult", "build", "check",
-           "list_lessons", "load_lesson", "run", "run_all"]
+__all__ = [
+    "CheckResult",
+    "LabError",
+    "Lesson",
+    "LessonError",
+    "RobotLoadError",
+    "RunResult",
+    "build",
+    "check",
+    "list_lessons",
+    "load_lesson",
+    "run",
+    "run_all",
+]
 
 
 def _lesson(lesson: Lesson | str) -> Lesson:
     return lesson if isinstance(lesson, Lesson) else load_lesson(lesson)
 
 
-def run(lesson: Lesson | str, variant: str = "base", settings: dict[str, Any] | None = None,
-        **overrides: Any) -> RunResult:
+def run(
+    lesson: Lesson | str, variant: str = "base", settings: dict[str, Any] | None = None, **overrides: Any
+) -> RunResult:
     """Run a lesson (id, path or Lesson) headless: `.log` holds the arrays, `.metrics` the numbers.
 
     `settings` takes dotted keys as `lab run --set` does; keyword overrides take nested

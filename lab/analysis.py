@@ -13,7 +13,8 @@ Settling times are the 2 % criterion.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import control
 import numpy as np
@@ -112,6 +113,12 @@ def routh_table(coeffs) -> np.ndarray:
     table[0, : len(c[0::2])] = c[0::2]
     table[1, : len(c[1::2])] = c[1::2]
     eps = 1e-12 * max(1.0, np.abs(c).max())
+    with np.errstate(over="ignore", invalid="ignore"):  # huge coefficients give inf/nan rows, not a crash
+        _fill_routh_rows(table, n, width, eps)
+    return table
+
+
+def _fill_routh_rows(table: np.ndarray, n: int, width: int, eps: float) -> None:
     for i in range(2, n + 1):
         if table[i - 1, 0] == 0.0:
             table[i - 1, 0] = eps
@@ -119,7 +126,6 @@ def routh_table(coeffs) -> np.ndarray:
             table[i, j] = (table[i - 1, 0] * table[i - 2, j + 1] - table[i - 2, 0] * table[i - 1, j + 1]) / table[
                 i - 1, 0
             ]
-    return table
 
 
 def routh_first_column(coeffs) -> np.ndarray:
@@ -150,14 +156,15 @@ def loop_transfer_ki(M: float, b: float, kp: float, kd: float) -> control.Transf
     return control.tf([1.0], [M, b + kd, kp, 0.0])
 
 
-def root_locus_ki(M: float, b: float, kp: float, kd: float, ki: float, ki_max: float | None = None,
-                  n: int = 600) -> RootLocus:
+def root_locus_ki(
+    M: float, b: float, kp: float, kd: float, ki: float, ki_max: float | None = None, n: int = 600
+) -> RootLocus:
     """The locus of Eq. 11.30's roots as Ki goes from 0 to ki_max (python-control)."""
     bound = ki_bound(M, b, kp, kd)
     top = ki_max if ki_max is not None else max(2.0 * bound, 1.5 * ki, 1.0)
     gains = np.linspace(0.0, top, n)
     rl = control.root_locus_map(loop_transfer_ki(M, b, kp, kd), gains)
-    roots = np.asarray(rl.loci)  # (k, 3)
+    roots = np.asarray(rl.loci, dtype=complex)  # (k, 3)
     # at Ki = 0 the loci start on the open-loop poles; a double pole there (critical
     # damping) comes back split by round-off, so take the open-loop poles themselves
     roots[gains == 0.0] = np.sort_complex(np.roots([M, b + kd, kp, 0.0]))

@@ -34,8 +34,14 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a lesson headless and print its metrics")
     r.add_argument("lesson", help="lesson id or path to a TOML preset")
-    r.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a preset field, e.g. controller.kp=20 (repeatable)")
+    r.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a preset field, e.g. controller.kp=20 (repeatable)",
+    )
     r.add_argument("--variant", default=None, help="run only this variant of the lesson")
     r.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     r.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the time series as CSV")
@@ -48,11 +54,30 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _print_metrics(lesson_id: str, name: str, m: dict) -> None:
-    keys = ["diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
-            "max_error", "effort", "lyapunov_max_increase", "zeta", "omega_n", "predicted_overshoot",
-            "predicted_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
-            "position_error_final", "position_error_rms", "rotation_error_final", "rotation_error_rms", "notice",
-            "diverge_hint"]
+    keys = [
+        "diverged",
+        "t_diverged",
+        "steady_state_error",
+        "overshoot",
+        "settling_time",
+        "rms_error",
+        "max_error",
+        "effort",
+        "lyapunov_max_increase",
+        "zeta",
+        "omega_n",
+        "predicted_overshoot",
+        "predicted_settling_time",
+        "predicted_steady_state_error",
+        "ki_bound",
+        "ki_crossing",
+        "position_error_final",
+        "position_error_rms",
+        "rotation_error_final",
+        "rotation_error_rms",
+        "notice",
+        "diverge_hint",
+    ]
     print(f"{lesson_id} [{name}]")
     for k in keys:
         v = m.get(k)
@@ -106,8 +131,9 @@ def cmd_check(args) -> int:
     from lab.lessons import list_lessons, load_lesson
     from lab.runner import check
 
-    lessons = ([load_lesson(x, args.lessons_dir) for x in args.lessons] if args.lessons
-               else list_lessons(args.lessons_dir))
+    lessons = (
+        [load_lesson(x, args.lessons_dir) for x in args.lessons] if args.lessons else list_lessons(args.lessons_dir)
+    )
     failed = total = 0
     for lesson in lessons:
         for r in check(lesson):

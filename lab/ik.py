@@ -48,8 +48,16 @@ class IKSolution(NamedTuple):
     converged: bool
 
 
-def solve_ik(model: pin.Model, data: pin.Data, fid: int, X_sd: pin.SE3, q_guess: np.ndarray, *,
-             tol: float = TOL, max_iter: int = MAX_ITER) -> IKSolution:
+def solve_ik(
+    model: pin.Model,
+    data: pin.Data,
+    fid: int,
+    X_sd: pin.SE3,
+    q_guess: np.ndarray,
+    *,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
+) -> IKSolution:
     """theta with T(theta) = X_sd by damped Newton on e = log(X_sd^-1 T(theta)), from q_guess.
 
     de/dtheta = Jlog6(X_ds) J_b (pinocchio's Jlog6 is the right Jacobian of log), and the
@@ -120,12 +128,18 @@ class IKReference:
         self._first = sol
         if self.moving:
             for i in range(1, N_SAMPLES):
-                sol = solve_ik(self.model, self.data, self.fid, se3_ref(se3_ref.duration * i / (N_SAMPLES - 1)).X,
-                               sol.q)
+                sol = solve_ik(
+                    self.model, self.data, self.fid, se3_ref(se3_ref.duration * i / (N_SAMPLES - 1)).X, sol.q
+                )
         self.q = sol.q.copy()  # where the motion ends [rad]
-        self._ik_notice = None if sol.converged and self._first.converged else (
-            f"IK did not converge: pose error |log(X_sd^-1 T(theta))| = {max(sol.error, self._first.error):.3g}"
-            " remains (target out of reach?)")
+        self._ik_notice = (
+            None
+            if sol.converged and self._first.converged
+            else (
+                f"IK did not converge: pose error |log(X_sd^-1 T(theta))| = {max(sol.error, self._first.error):.3g}"
+                " remains (target out of reach?)"
+            )
+        )
         self.reset()
 
     def set_target(self, X_sd: pin.SE3) -> None:

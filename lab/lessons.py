@@ -27,12 +27,36 @@ PlotName = Literal["error", "torque", "effort", "lyapunov", "position", "pose_er
 SE3_REFERENCES = ("se3_fixed", "se3_screw", "se3_circle")
 PanelName = Literal["theory", "routh", "root_locus"]
 METRIC_NAMES = (
-    "diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
-    "max_error", "final_rms_error", "effort", "final_speed", "lyapunov_max_increase", "lyapunov_initial", "zeta",
-    "omega_n", "predicted_overshoot", "predicted_settling_time", "linear_overshoot",
-    "linear_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
-    "routh_first_column", "rhp_poles", "position_error_final", "position_error_rms", "position_error_max",
-    "rotation_error_final", "rotation_error_rms", "rotation_error_max", "notice",
+    "diverged",
+    "t_diverged",
+    "steady_state_error",
+    "overshoot",
+    "settling_time",
+    "rms_error",
+    "max_error",
+    "final_rms_error",
+    "effort",
+    "final_speed",
+    "lyapunov_max_increase",
+    "lyapunov_initial",
+    "zeta",
+    "omega_n",
+    "predicted_overshoot",
+    "predicted_settling_time",
+    "linear_overshoot",
+    "linear_settling_time",
+    "predicted_steady_state_error",
+    "ki_bound",
+    "ki_crossing",
+    "routh_first_column",
+    "rhp_poles",
+    "position_error_final",
+    "position_error_rms",
+    "position_error_max",
+    "rotation_error_final",
+    "rotation_error_rms",
+    "rotation_error_max",
+    "notice",
 )
 
 
@@ -102,8 +126,9 @@ class ReferenceSpec(_Strict):
     ramp: float = Field(0.5, ge=0.0)  # se3_circle: time to come up to speed [s]
     circle_center: list[float] | None = None  # se3_circle centre [m] (default: through the start)
 
-    _check = field_validator("q", "q0", "center", "amplitude", "frequency", "phase", "position", "rpy", "normal",
-                             "circle_center")(_finite)
+    _check = field_validator(
+        "q", "q0", "center", "amplitude", "frequency", "phase", "position", "rpy", "normal", "circle_center"
+    )(_finite)
 
     @model_validator(mode="after")
     def _needs_target(self):
@@ -189,7 +214,8 @@ class Lesson(_Strict):
         if self.controller.type == "task_space" and not self.reference.task_space:
             raise ValueError(
                 f"reference.type: the task_space controller needs an SE(3) reference ({', '.join(SE3_REFERENCES)}); "
-                f"got {self.reference.type!r}")
+                f"got {self.reference.type!r}"
+            )
         return self
 
     @model_validator(mode="after")
@@ -205,7 +231,9 @@ class Lesson(_Strict):
                 try:
                     self.variant(name)
                 except LessonError as exc:
-                    raise ValueError(str(exc).replace(f"lesson {self.id}, variant {name}: ", f"variants.{name}: ")) from None
+                    raise ValueError(
+                        str(exc).replace(f"lesson {self.id}, variant {name}: ", f"variants.{name}: ")
+                    ) from None
         names = set(self.variants) | {"base"}
         for ex in self.expect:
             for ref in (ex.variant, ex.below_variant, ex.above_variant):
@@ -219,7 +247,7 @@ class Lesson(_Strict):
         """The preset as plain data (what the TOML file holds)."""
         return self.model_dump(exclude_none=True)
 
-    def apply(self, settings: dict[str, Any] | None = None, **nested) -> "Lesson":
+    def apply(self, settings: dict[str, Any] | None = None, **nested) -> Lesson:
         """A copy with overrides: dotted keys (`{"controller.kp": 20}`) and/or nested dicts."""
         data = self.data()
         for key, value in (settings or {}).items():
@@ -227,7 +255,7 @@ class Lesson(_Strict):
         _merge(data, nested)
         return validate(data, f"lesson {self.id}")
 
-    def variant(self, name: str) -> "Lesson":
+    def variant(self, name: str) -> Lesson:
         """The base lesson with the overrides of variant `name` (its own variants dropped)."""
         if name == "base":
             return self
@@ -322,7 +350,9 @@ def _fields_at(loc: tuple) -> list[str] | None:
 def _one_line(exc: ValidationError, source: str) -> str:
     errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")  # typos first
     err = errors[0]
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or p in ("float", "list[float]", "bool"))))
+    loc = tuple(
+        p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or p in ("float", "list[float]", "bool")))
+    )
     where = ".".join(str(p) for p in loc)
     prefix = f"{source}: {where}: " if where else f"{source}: "
     if err["type"] == "extra_forbidden":
@@ -353,7 +383,9 @@ def lesson_from_text(text: str | bytes, source: str = "preset") -> Lesson:
     """Parse and validate a preset's text (e.g. a file uploaded in the browser)."""
     raw = text.encode() if isinstance(text, str) else text
     if len(raw) > MAX_PRESET_BYTES:
-        raise LessonError(f"{source}: a preset is at most {MAX_PRESET_BYTES // 1024} KiB, this one is {len(raw) // 1024} KiB")
+        raise LessonError(
+            f"{source}: a preset is at most {MAX_PRESET_BYTES // 1024} KiB, this one is {len(raw) // 1024} KiB"
+        )
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

@@ -66,8 +66,18 @@ def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
         out["diverge_reason"] = status.reason
     if log.n == 0:
         return out | dict.fromkeys(
-            ["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error", "final_rms_error", "effort",
-             "lyapunov_max_increase", "final_speed"])
+            [
+                "steady_state_error",
+                "overshoot",
+                "settling_time",
+                "rms_error",
+                "max_error",
+                "final_rms_error",
+                "effort",
+                "lyapunov_max_increase",
+                "final_speed",
+            ]
+        )
     e = log.e
     err_norm = np.linalg.norm(e, axis=1)
     # a diverged run has no steady state: its last sane sample is not one

@@ -96,8 +96,7 @@ def _build(name: str, urdf: Path, package_dirs, entry: dict) -> Robot:
         model = pin.buildReducedModel(model, ids, q_neutral)
     if model.nq != model.nv or model.nv == 0:
         raise RobotLoadError(
-            f"robot {name}: only revolute and prismatic joints are supported "
-            f"(got nq={model.nq}, nv={model.nv})"
+            f"robot {name}: only revolute and prismatic joints are supported (got nq={model.nq}, nv={model.nv})"
         )
     ee = entry.get("ee_frame") or model.frames[len(model.frames) - 1].name
     if not model.existFrame(ee):
@@ -132,9 +131,7 @@ def _load_cached(name_or_path: str) -> Robot:
         if not path.is_file():
             raise RobotLoadError(f"robot: URDF file {path} does not exist")
         return _build(path.stem, path.resolve(), (path.resolve().parent,), {})
-    raise RobotLoadError(
-        f"robot: unknown robot {name_or_path!r}; allowed: {', '.join(reg)} or a path to a .urdf file"
-    )
+    raise RobotLoadError(f"robot: unknown robot {name_or_path!r}; allowed: {', '.join(reg)} or a path to a .urdf file")
 
 
 def load_robot(name_or_path: str) -> Robot:

@@ -56,8 +56,12 @@ def make_reference(lesson: Lesson, q0: np.ndarray, nv: int, scalar: bool):
         start = q0 if ref.q0 is None else _vector(ref.q0, nv, "reference.q0")
         return Quintic(start, _vector(ref.q, nv, "reference.q"), ref.T, nv, scalar, ref.t0)
     return Sinusoid(
-        _vector(ref.center, nv, "reference.center"), _vector(ref.amplitude, nv, "reference.amplitude"),
-        _vector(ref.frequency, nv, "reference.frequency"), nv, scalar, _vector(ref.phase, nv, "reference.phase"),
+        _vector(ref.center, nv, "reference.center"),
+        _vector(ref.amplitude, nv, "reference.amplitude"),
+        _vector(ref.frequency, nv, "reference.frequency"),
+        nv,
+        scalar,
+        _vector(ref.phase, nv, "reference.phase"),
     )
 
 
@@ -68,17 +72,32 @@ def make_se3_reference(lesson: Lesson, robot: Robot, q0: np.ndarray):
         return None
     fid = robot.model.getFrameId(robot.ee_frame)
     X0 = se3.frame_pose(robot.model, robot.model.createData(), q0, fid)
-    return se3.build_reference(r.type, X0, position=r.position, rpy=r.rpy, T=r.T, t0=r.t0, radius=r.radius,
-                               normal=r.normal, frequency=float(np.max(r.frequency)), ramp=r.ramp,
-                               center=r.circle_center)
+    return se3.build_reference(
+        r.type,
+        X0,
+        position=r.position,
+        rpy=r.rpy,
+        T=r.T,
+        t0=r.t0,
+        radius=r.radius,
+        normal=r.normal,
+        frequency=float(np.max(r.frequency)),
+        ramp=r.ramp,
+        center=r.circle_center,
+    )
 
 
 def make_controller(lesson: Lesson, robot: Robot, scalar: bool, se3_ref=None):
     """(controller, its model) for the lesson's controller settings."""
     spec = lesson.controller
     cls = CONTROLLERS[spec.type]
-    kwargs: dict[str, Any] = dict(kp=spec.kp, ki=spec.ki, kd=spec.kd, anti_windup=spec.anti_windup,
-                                  e_int_max=spec.e_int_max)
+    kwargs: dict[str, Any] = {
+        "kp": spec.kp,
+        "ki": spec.ki,
+        "kd": spec.kd,
+        "anti_windup": spec.anti_windup,
+        "e_int_max": spec.e_int_max,
+    }
     if spec.type == "task_space":
         if se3_ref is None:
             raise LessonError("reference.type: task_space needs an SE(3) reference (se3_fixed, se3_screw, se3_circle)")
@@ -94,8 +113,9 @@ def make_controller(lesson: Lesson, robot: Robot, scalar: bool, se3_ref=None):
     model = None
     if cls.uses_model:
         me = lesson.model_error
-        model = controller_model(robot.model, lesson.gravity, ModelError(me.mass, me.com, me.friction, me.gravity),
-                                 fast=scalar)
+        model = controller_model(
+            robot.model, lesson.gravity, ModelError(me.mass, me.com, me.friction, me.gravity), fast=scalar
+        )
         kwargs["model"] = model
     return cls(robot.nv, scalar, lesson.dt, **kwargs), model
 
@@ -128,9 +148,21 @@ def build(lesson: Lesson, fast: bool = True) -> Built:
 def theory(built: Built) -> dict[str, Any]:
     """Linear-theory numbers for the lesson's current settings; None where they do not apply."""
     out: dict[str, Any] = dict.fromkeys(
-        ["zeta", "omega_n", "predicted_overshoot", "predicted_settling_time", "linear_overshoot",
-         "linear_settling_time", "predicted_steady_state_error", "ki_bound", "ki_crossing",
-         "routh_first_column", "closed_loop_poles", "rhp_poles"])
+        [
+            "zeta",
+            "omega_n",
+            "predicted_overshoot",
+            "predicted_settling_time",
+            "linear_overshoot",
+            "linear_settling_time",
+            "predicted_steady_state_error",
+            "ki_bound",
+            "ki_crossing",
+            "routh_first_column",
+            "closed_loop_poles",
+            "rhp_poles",
+        ]
+    )
     dyn, c, lesson = built.plant.dyn, built.controller, built.lesson
     if not dyn.scalar or lesson.controller.type not in ("pd", "pid", "computed_torque"):
         return out
@@ -149,7 +181,8 @@ def theory(built: Built) -> dict[str, Any]:
     if lesson.controller.type == "pd" and lesson.reference.type == "setpoint":
         qd = float(built.reference.q)
         out["predicted_steady_state_error"] = (
-            analysis.pd_gravity_offset(kp, dyn.gravity_torque, qd) if lesson.gravity > 0 else 0.0)
+            analysis.pd_gravity_offset(kp, dyn.gravity_torque, qd) if lesson.gravity > 0 else 0.0
+        )
     if lesson.controller.type in ("pid", "computed_torque") and kp > 0:
         coeffs = analysis.pid_characteristic(M, b, kp, kd, ki)
         out["ki_bound"] = analysis.ki_bound(M, b, kp, kd)
@@ -184,8 +217,10 @@ def likely_cause(built: Built, th: dict[str, Any], reason: str | None = None) ->
     ki = float(np.max(np.atleast_1d(getattr(c, "ki", 0.0))))
     bound = th.get("ki_bound")
     if lesson.controller.type in ("pid", "computed_torque") and bound is not None and ki > bound:
-        return (f"Ki = {ki:.4g} is above the Routh bound {bound:.4g} = (b + Kd) Kp / M: "
-                f"two closed-loop poles are in the right half-plane")
+        return (
+            f"Ki = {ki:.4g} is above the Routh bound {bound:.4g} = (b + Kd) Kp / M: "
+            f"two closed-loop poles are in the right half-plane"
+        )
     if th.get("rhp_poles"):
         return f"{th['rhp_poles']} closed-loop poles are in the right half-plane (Routh)"
     kp = np.atleast_1d(np.asarray(c.kp, dtype=float))
@@ -194,29 +229,47 @@ def likely_cause(built: Built, th: dict[str, Any], reason: str | None = None) ->
     elif lesson.controller.type == "task_space":
         fastest = 0.0  # task gains: no joint-space pole to compare with dt
     else:
-        fastest = float(np.sqrt(np.max(kp) / (1.0 if lesson.controller.type == "computed_torque"
-                                               else _min_inertia(built))))
+        fastest = float(
+            np.sqrt(np.max(kp) / (1.0 if lesson.controller.type == "computed_torque" else _min_inertia(built)))
+        )
     if fastest * lesson.dt > 0.5:
-        return (f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
-                f"(fastest pole |s| ~ {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; keep it well below 1)")
+        return (
+            f"the servo period dt = {lesson.dt * 1e3:g} ms is too long for these gains "
+            f"(fastest pole |s| ~ {fastest:.3g} 1/s, |s| dt = {fastest * lesson.dt:.2g}; keep it well below 1)"
+        )
     kd = np.atleast_1d(np.asarray(c.kd, dtype=float))
-    if (lesson.controller.type in ("pd", "pid") and lesson.velocity == "finite_difference"
-            and np.any(kd * lesson.dt > 0.5 * _min_inertia(built))):
-        return (f"Kd is too large for the servo period dt = {lesson.dt * 1e3:g} ms "
-                f"(the finite-difference velocity makes the loop unstable)")
-    return ((reason or "the state left the sane range")
-            + "; check the gains against the servo period, the torque limit and the model error")
+    if (
+        lesson.controller.type in ("pd", "pid")
+        and lesson.velocity == "finite_difference"
+        and np.any(kd * lesson.dt > 0.5 * _min_inertia(built))
+    ):
+        return (
+            f"Kd is too large for the servo period dt = {lesson.dt * 1e3:g} ms "
+            f"(the finite-difference velocity makes the loop unstable)"
+        )
+    return (
+        reason or "the state left the sane range"
+    ) + "; check the gains against the servo period, the torque limit and the model error"
 
 
 def metrics_of(built: Built) -> dict[str, Any]:
     """Measured metrics of the built simulation's log, with its theory numbers."""
     sim, lesson = built.sim, built.lesson
     task_space = lesson.controller.type == "task_space"
-    out = measure(sim.log, sim.status, setpoint=lesson.reference.type == "setpoint",
-                  kp=0.0 if task_space else built.controller.kp, dynamics=built.plant.dyn, dt=lesson.dt)
+    out = measure(
+        sim.log,
+        sim.status,
+        setpoint=lesson.reference.type == "setpoint",
+        kp=0.0 if task_space else built.controller.kp,
+        dynamics=built.plant.dyn,
+        dt=lesson.dt,
+    )
     if task_space:  # joint errors against a dummy q_des mean nothing: the pose errors below do
-        out.update(dict.fromkeys(["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error",
-                                  "final_rms_error"]))
+        out.update(
+            dict.fromkeys(
+                ["steady_state_error", "overshoot", "settling_time", "rms_error", "max_error", "final_rms_error"]
+            )
+        )
     if built.se3_ref is not None:
         errors = se3.pose_errors(sim.log, built.se3_ref, built.robot.model, built.robot.ee_frame)
         if errors is not None:
@@ -343,8 +396,16 @@ def evaluate(lesson: Lesson, runs: dict[str, RunResult]) -> list[CheckResult]:
             else:
                 ok &= numeric and bound is not None and v > bound
                 want.append(f"> {_fmt(ex.factor)} × {other} ({_fmt(ov)})")
-        results.append(CheckResult(lesson.id, name, ex.metric + (f"[{ex.joint}]" if ex.joint is not None else ""),
-                                   " and ".join(want), v, bool(ok)))
+        results.append(
+            CheckResult(
+                lesson.id,
+                name,
+                ex.metric + (f"[{ex.joint}]" if ex.joint is not None else ""),
+                " and ".join(want),
+                v,
+                bool(ok),
+            )
+        )
     return results
 
 
@@ -353,5 +414,18 @@ def check(lesson: Lesson) -> list[CheckResult]:
     return evaluate(lesson, run_all(lesson))
 
 
-__all__ = ["Built", "CheckResult", "LabError", "RunResult", "build", "check", "csv_text", "evaluate",
-           "metrics_of", "run_all", "run_one", "theory", "to_json"]
+__all__ = [
+    "Built",
+    "CheckResult",
+    "LabError",
+    "RunResult",
+    "build",
+    "check",
+    "csv_text",
+    "evaluate",
+    "metrics_of",
+    "run_all",
+    "run_one",
+    "theory",
+    "to_json",
+]

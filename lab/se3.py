@@ -184,8 +184,17 @@ class Circle:
 
     moving = True
 
-    def __init__(self, center, radius: float, rotation=None, normal=(0.0, 0.0, 1.0), frequency: float = 0.25,
-                 phase: float = 0.0, ramp: float = 0.5, turns: float | None = None) -> None:
+    def __init__(
+        self,
+        center,
+        radius: float,
+        rotation=None,
+        normal=(0.0, 0.0, 1.0),
+        frequency: float = 0.25,
+        phase: float = 0.0,
+        ramp: float = 0.5,
+        turns: float | None = None,
+    ) -> None:
         self.c = np.asarray(center, dtype=float).reshape(3)
         n = np.asarray(normal, dtype=float).reshape(3)
         if not (np.all(np.isfinite(self.c)) and np.all(np.isfinite(n)) and np.linalg.norm(n) > 1e-9):
@@ -258,9 +267,20 @@ class Circle:
 SE3_REFERENCE_TYPES = ("se3_fixed", "se3_screw", "se3_circle")
 
 
-def build_reference(kind: str, X_start: pin.SE3, *, position=None, rpy=None, T: float = 2.0, t0: float = 0.0,
-                    radius: float = 0.1, normal=(0.0, 0.0, 1.0), frequency: float = 0.25, ramp: float = 0.5,
-                    center=None) -> FixedTarget | ScrewMotion | Circle:
+def build_reference(
+    kind: str,
+    X_start: pin.SE3,
+    *,
+    position=None,
+    rpy=None,
+    T: float = 2.0,
+    t0: float = 0.0,
+    radius: float = 0.1,
+    normal=(0.0, 0.0, 1.0),
+    frequency: float = 0.25,
+    ramp: float = 0.5,
+    center=None,
+) -> FixedTarget | ScrewMotion | Circle:
     """An SE(3) reference from lesson fields; X_start is the hand's pose at the initial q.
 
     se3_fixed: hold (position, rpy); se3_screw: a screw motion from X_start to (position, rpy)
@@ -272,8 +292,7 @@ def build_reference(kind: str, X_start: pin.SE3, *, position=None, rpy=None, T: 
     R = X_start.rotation if rpy is None else pose(np.zeros(3), rpy).rotation
     if kind == "se3_circle":
         if center is None:
-            return Circle.through_start(pin.SE3(R, X_start.translation), radius, normal, frequency=frequency,
-                                        ramp=ramp)
+            return Circle.through_start(pin.SE3(R, X_start.translation), radius, normal, frequency=frequency, ramp=ramp)
         return Circle(center, radius, R, normal, frequency=frequency, ramp=ramp)
     if position is None:
         raise ConfigError(f"reference.position: a {kind} reference needs a target position [m]")
@@ -368,8 +387,9 @@ class PoseErrors(NamedTuple):
         return out
 
 
-def pose_error_samples(log, ref: SE3Trajectory, model: pin.Model, frame: int | str, idx=None,
-                       data: pin.Data | None = None) -> np.ndarray:
+def pose_error_samples(
+    log, ref: SE3Trajectory, model: pin.Model, frame: int | str, idx=None, data: pin.Data | None = None
+) -> np.ndarray:
     """(len(idx), 2): |p_d - p| [m] and the rotation error angle [rad] at log rows `idx`
     (default: every row). A row whose q is not finite stays NaN."""
     fid = frame_id(model, frame)
@@ -396,5 +416,11 @@ def pose_errors(log, ref: SE3Trajectory, model: pin.Model, frame: int | str) -> 
     if log.t.size == 0:
         return None
     pos, rot = pose_error_samples(log, ref, model, frame).T
-    return PoseErrors(float(pos[-1]), float(np.sqrt(np.mean(pos**2))), float(pos.max()),
-                      float(rot[-1]), float(np.sqrt(np.mean(rot**2))), float(rot.max()))
+    return PoseErrors(
+        float(pos[-1]),
+        float(np.sqrt(np.mean(pos**2))),
+        float(pos.max()),
+        float(rot[-1]),
+        float(np.sqrt(np.mean(rot**2))),
+        float(rot.max()),
+    )

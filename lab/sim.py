@@ -155,7 +155,7 @@ class Simulation:
 
     def run(self, duration: float) -> RunLog:
         """Step until `duration` [s] (inclusive of the sample at `duration`) or divergence."""
-        n = int(round(duration / self.dt))
+        n = round(duration / self.dt)
         while self.k <= n and self.step():
             pass
         return self.log

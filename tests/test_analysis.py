@@ -91,8 +91,9 @@ def test_root_locus_points_are_the_closed_loop_poles():
     for g, roots in zip(rl.gains[::37], rl.roots[::37]):
         direct = np.roots(analysis.pid_characteristic(M, B, kp, kd, g))
         np.testing.assert_allclose(np.sort_complex(roots), np.sort_complex(direct), atol=1e-6)
-    np.testing.assert_allclose(np.sort_complex(rl.poles),
-                               np.sort_complex(np.roots(analysis.pid_characteristic(M, B, kp, kd, 20.0))))
+    np.testing.assert_allclose(
+        np.sort_complex(rl.poles), np.sort_complex(np.roots(analysis.pid_characteristic(M, B, kp, kd, 20.0)))
+    )
     assert rl.ki_crossing == pytest.approx(analysis.ki_bound(M, B, kp, kd), rel=1e-3)
 
 

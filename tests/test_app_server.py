@@ -328,14 +328,17 @@ def _upload(tab, name: str, content: bytes) -> None:
         cb(None)
 
 
-@pytest.mark.parametrize("name, content, message", [
-    ("huge.toml", b"#" * (MAX_PRESET_BYTES + 1), "at most 64 KiB"),
-    ("binary.toml", b"\xff\xfe\x00bad", "not a text file"),
-    ("broken.toml", b"id = [unclosed", "not valid TOML"),
-    ("field.toml", None, "unknown field"),
-    ("robot.toml", None, "must name one of the lab's robots"),
-    ("script.toml", None, "controller.kp"),
-])
+@pytest.mark.parametrize(
+    "name, content, message",
+    [
+        ("huge.toml", b"#" * (MAX_PRESET_BYTES + 1), "at most 64 KiB"),
+        ("binary.toml", b"\xff\xfe\x00bad", "not a text file"),
+        ("broken.toml", b"id = [unclosed", "not valid TOML"),
+        ("field.toml", None, "unknown field"),
+        ("robot.toml", None, "must name one of the lab's robots"),
+        ("script.toml", None, "controller.kp"),
+    ],
+)
 def test_bad_preset_upload_is_rejected_and_the_server_keeps_serving(lab_server, name, content, message):
     from lab.app.probe import ProbeClient
 
@@ -344,7 +347,7 @@ def test_bad_preset_upload_is_rejected_and_the_server_keeps_serving(lab_server, 
         content = {
             "field.toml": base.replace('robot = "single_joint"', 'robot = "single_joint"\nrobots = 3'),
             "robot.toml": base.replace('robot = "single_joint"', 'robot = "/etc/hostname.urdf"'),
-            "script.toml": base.replace("kp = 10.0", 'kp = "__import__(\'os\').system(\'touch /tmp/pwned\')"'),
+            "script.toml": base.replace("kp = 10.0", "kp = \"__import__('os').system('touch /tmp/pwned')\""),
         }[name].encode()
     srv = lab_server()
     with ProbeClient(srv.url):
@@ -417,16 +420,27 @@ def test_server_defaults_and_busy_port(lab_server):
 
 def test_lab_serve_prints_the_real_url_and_bad_lesson_exits_2(tmp_path):
     env_python = sys.executable
-    bad = subprocess.run([env_python, "-m", "lab.cli", "serve", "no-such-lesson"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60)
+    bad = subprocess.run(
+        [env_python, "-m", "lab.cli", "serve", "no-such-lesson"],
+        check=False,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "unknown lesson 'no-such-lesson'" in bad.stderr
     busy = socket.socket()
     busy.bind(("127.0.0.1", 0))
     busy.listen()
     port = busy.getsockname()[1]
-    proc = subprocess.Popen([env_python, "-m", "lab.cli", "serve", "pid-routh", "--port", str(port), "--lite"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [env_python, "-m", "lab.cli", "serve", "pid-routh", "--port", str(port), "--lite"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         line = ""
         end = time.monotonic() + 60

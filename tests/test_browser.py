@@ -61,8 +61,9 @@ def lab_browser(lab_server):
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                     args=["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"])
+        browser = pw.chromium.launch(
+            executable_path=CHROMIUM, headless=True, args=["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"]
+        )
         yield browser
         browser.close()
 
@@ -105,7 +106,9 @@ class Tab:
                 const tp = window.__viserTestpoints && window.__viserTestpoints.uplots;
                 if (!tp || !tp[uuid]) return null;
                 return tp[uuid].chart.data.map(a => Array.from(a, v => Number.isFinite(v) ? v : null));
-            }""", uuid)
+            }""",
+            uuid,
+        )
 
     def screenshot(self, name: str) -> Path:
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
@@ -127,11 +130,13 @@ def open_tab(lab_server, lab_browser):
         (cid,) = set(lab_server.tabs) - before
         app = lab_server.tabs[cid]
         page.get_by_role("combobox", name="Lesson", exact=True).wait_for(timeout=30_000)
+        from playwright.sync_api import TimeoutError as playwright_timeout
+
         note = page.locator(".mantine-Notification-root", has_text="Software WebGL")
         try:  # viser warns about software WebGL: close it so it does not cover the view
             note.first.wait_for(timeout=3000)
             note.first.locator("button").first.click()
-        except Exception:
+        except playwright_timeout:  # no warning shown (hardware WebGL)
             pass
         return Tab(page, app)
 
@@ -197,8 +202,9 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
     thumb.focus()
     thumb.press("End")  # Kp to the top of its range
     top = tab.app.gain_slider("kp").max
-    assert wait_until(lambda: tab.session.built.controller.kp == top, timeout=10), \
+    assert wait_until(lambda: tab.session.built.controller.kp == top, timeout=10), (
         "the slider never reached the running controller"
+    )
     t_change = tab.session.frame().t
     tab.session.set_speed(1.0)
     assert tab.session.state == "running" and t_change > 0.05  # no reset: the run went on
@@ -210,20 +216,26 @@ def test_kp_slider_changes_the_running_simulation_and_the_error_plot(open_tab):
     window = slice(np.searchsorted(f.log.t, t_change + 0.2), np.searchsorted(f.log.t, t_change + 1.0))
     gap = np.abs(f.log.e[window, 0] - before.log.e[window, 0]).max()
     scale = np.abs(before.log.e[window, 0]).max()
-    assert gap > max(1e-3, 0.1 * scale), \
+    assert gap > max(1e-3, 0.1 * scale), (
         f"the error barely changed (by {gap:.2g} rad) after Kp moved at t = {t_change:.2f} s"
+    )
     # and the browser's error plot shows the new run, not the old one
-    assert wait_until(lambda: (d := tab.uplot_data("error")) is not None and
-                      sum(v is not None for v in d[1]) > 0 and
-                      max(x for x, v in zip(d[0], d[1]) if v is not None) > t_change + 0.8, timeout=10)
+    assert wait_until(
+        lambda: (
+            (d := tab.uplot_data("error")) is not None
+            and sum(v is not None for v in d[1]) > 0
+            and max(x for x, v in zip(d[0], d[1]) if v is not None) > t_change + 0.8
+        ),
+        timeout=10,
+    )
     x, e = tab.uplot_data("error")[:2]
     pts = [(t, v) for t, v in zip(x, e) if v is not None and t > t_change + 0.3]
     assert pts
     log = tab.session.frame().log
     for t, v in pts[:20]:
-        i = int(round(t / lesson.dt))
+        i = round(t / lesson.dt)
         assert v == pytest.approx(log.e[i, 0], abs=1e-9)
-    assert max(abs(v - before.log.e[int(round(t / lesson.dt)), 0]) for t, v in pts) > 1e-3
+    assert max(abs(v - before.log.e[round(t / lesson.dt), 0]) for t, v in pts) > 1e-3
     tab.screenshot("01-kp-moved")
 
 
@@ -281,9 +293,13 @@ def test_screenshot_of_every_lesson(open_tab, lab_server):
             tab.pick("Lesson", label)
         assert wait_until(lambda lesson=lesson: tab.session.lesson.id == lesson.id, timeout=15)
         assert wait_until(lambda lesson=lesson: tab.session.frame().t > min(2.5, lesson.duration - 0.01), timeout=30)
-        assert wait_until(lambda lesson=lesson: "error" not in lesson.plots or (
-            (d := tab.uplot_data("error")) is not None and sum(v is not None for v in d[1]) > 10), timeout=15), \
-            f"{lesson.id}: the error plot is empty"
+        assert wait_until(
+            lambda lesson=lesson: (
+                "error" not in lesson.plots
+                or ((d := tab.uplot_data("error")) is not None and sum(v is not None for v in d[1]) > 10)
+            ),
+            timeout=15,
+        ), f"{lesson.id}: the error plot is empty"
         time.sleep(0.5)
         render = tab.app.client.get_render(300, 400, transport_format="png", timeout=30)
         assert render[..., :3].std() > 5.0, f"{lesson.id}: the 3D view is blank"

@@ -12,8 +12,21 @@ import pytest
 
 from tests.conftest import ROOT
 
-REQUIRED = ["lesson", "diverged", "t_diverged", "steady_state_error", "overshoot", "settling_time", "rms_error",
-            "max_error", "effort", "lyapunov_max_increase", "zeta", "omega_n", "ki_bound"]
+REQUIRED = [
+    "lesson",
+    "diverged",
+    "t_diverged",
+    "steady_state_error",
+    "overshoot",
+    "settling_time",
+    "rms_error",
+    "max_error",
+    "effort",
+    "lyapunov_max_increase",
+    "zeta",
+    "omega_n",
+    "ki_bound",
+]
 
 
 def test_list_shows_every_lesson(cli):
@@ -46,8 +59,19 @@ def test_set_reaches_the_preset(cli):
 
 
 def test_set_robot_and_model_error(cli):
-    r = cli("run", "feedforward-feedback", "--json", "--variant", "feedforward", "--set", "model_error.mass=0",
-            "--set", "model_error.com=0", "--set", "model_error.friction=0")
+    r = cli(
+        "run",
+        "feedforward-feedback",
+        "--json",
+        "--variant",
+        "feedforward",
+        "--set",
+        "model_error.mass=0",
+        "--set",
+        "model_error.com=0",
+        "--set",
+        "model_error.friction=0",
+    )
     exact = json.loads(r.out)
     wrong = json.loads(cli("run", "feedforward-feedback", "--json", "--variant", "feedforward").out)
     assert exact["rms_error"] < 0.01 < wrong["rms_error"]  # an exact model: feedforward alone tracks
@@ -73,19 +97,22 @@ def test_csv_of_a_variant(cli, tmp_path):
     assert header[:2] == ["t", "q[0]"] and header[-1] == "tau[5]" and len(header) == 25
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["run", "pd-nothing"], "unknown lesson 'pd-nothing'; allowed: pd-horizontal"),
-    (["run", "pd-horizontal", "--set", "controller.kq=3"], "unknown field 'controller.kq'"),
-    (["run", "pd-horizontal", "--set", "controller.type=magic"], "controller.type: Input should be"),
-    (["run", "pd-horizontal", "--set", "robot=r2d2"], "unknown robot 'r2d2'; allowed: single_joint"),
-    (["run", "pd-horizontal", "--set", "controller.kp=[1,2]"], "controller.kp: give one value or 1"),
-    (["run", "pd-horizontal", "--set", "kp"], "--set: expected KEY=VALUE"),
-    (["run", "pd-horizontal", "--variant", "x"], "unknown variant 'x'"),
-    (["run", "missing.toml"], "lesson file missing.toml does not exist"),
-    (["check", "nope"], "unknown lesson 'nope'"),
-    (["list", "--lessons-dir", "/nonexistent"], "is not a folder"),
-    (["run"], "the following arguments are required: lesson"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "pd-nothing"], "unknown lesson 'pd-nothing'; allowed: pd-horizontal"),
+        (["run", "pd-horizontal", "--set", "controller.kq=3"], "unknown field 'controller.kq'"),
+        (["run", "pd-horizontal", "--set", "controller.type=magic"], "controller.type: Input should be"),
+        (["run", "pd-horizontal", "--set", "robot=r2d2"], "unknown robot 'r2d2'; allowed: single_joint"),
+        (["run", "pd-horizontal", "--set", "controller.kp=[1,2]"], "controller.kp: give one value or 1"),
+        (["run", "pd-horizontal", "--set", "kp"], "--set: expected KEY=VALUE"),
+        (["run", "pd-horizontal", "--variant", "x"], "unknown variant 'x'"),
+        (["run", "missing.toml"], "lesson file missing.toml does not exist"),
+        (["check", "nope"], "unknown lesson 'nope'"),
+        (["list", "--lessons-dir", "/nonexistent"], "is not a folder"),
+        (["run"], "the following arguments are required: lesson"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(cli, argv, needle):
     r = cli(*argv)
     assert r.code == 2
@@ -97,16 +124,19 @@ def test_check_exit_codes(cli, tmp_path, lessons_dir):
     assert cli("check", "pd-gravity").code == 0
     text = (lessons_dir / "02_pd_gravity.toml").read_text()
     bad = tmp_path / "wrong.toml"
-    bad.write_text(text.replace('rel_tol = 0.001\nwhy = "the arm stops', 'rel_tol = 0.001\nvariant = "up"\nwhy = "the arm stops')
-                   + '\n[[expect]]\nmetric = "steady_state_error"\nbelow = 1e-6\n')
+    bad.write_text(
+        text.replace('rel_tol = 0.001\nwhy = "the arm stops', 'rel_tol = 0.001\nvariant = "up"\nwhy = "the arm stops')
+        + '\n[[expect]]\nmetric = "steady_state_error"\nbelow = 1e-6\n'
+    )
     r = cli("check", str(bad))
     assert r.code == 1
     assert "FAIL pd-gravity [base] steady_state_error: expected < 1e-06, measured 0.09763" in r.out
 
 
 def test_lessons_dir_serves_a_course(cli, tmp_path, lessons_dir):
-    (tmp_path / "a.toml").write_text((lessons_dir / "01_pd_horizontal.toml").read_text().replace(
-        'id = "pd-horizontal"', 'id = "my-pd"'))
+    (tmp_path / "a.toml").write_text(
+        (lessons_dir / "01_pd_horizontal.toml").read_text().replace('id = "pd-horizontal"', 'id = "my-pd"')
+    )
     r = cli("list", "--lessons-dir", str(tmp_path))
     assert r.out.split()[0] == "my-pd"
     assert cli("run", "my-pd", "--lessons-dir", str(tmp_path), "--set", "duration=0.5").code == 0
@@ -114,8 +144,14 @@ def test_lessons_dir_serves_a_course(cli, tmp_path, lessons_dir):
 
 def test_console_script_runs_as_a_process():
     # the real entry point, in a fresh interpreter (catches import-time errors)
-    r = subprocess.run([sys.executable, "-m", "lab.cli", "run", "pd-gravity", "--json", "--set", "duration=1"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "lab.cli", "run", "pd-gravity", "--json", "--set", "duration=1"],
+        check=False,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["lesson"] == "pd-gravity"
 

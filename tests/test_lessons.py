@@ -9,8 +9,16 @@ from lab.exceptions import InvalidGain, LabError, LessonError
 from lab.lessons import MAX_PRESET_BYTES, lesson_from_text, list_lessons, load_lesson
 
 CHAPTER_ORDER = [
-    "pd-horizontal", "pd-gravity", "pid-routh", "pid-root-locus", "anti-windup", "pid-tracking",
-    "feedforward-feedback", "multi-joint", "pd-lyapunov", "task-space",
+    "pd-horizontal",
+    "pd-gravity",
+    "pid-routh",
+    "pid-root-locus",
+    "anti-windup",
+    "pid-tracking",
+    "feedforward-feedback",
+    "multi-joint",
+    "pd-lyapunov",
+    "task-space",
 ]
 
 
@@ -61,15 +69,21 @@ def test_round_trip_through_toml():
     assert again == lesson
 
 
-@pytest.mark.parametrize("settings, message", [
-    ({"controller.type": "bang_bang"}, "controller.type: Input should be 'pd', 'pid', 'feedforward', 'computed_torque' or 'task_space'"),
-    ({"controller.kpp": 3.0}, "unknown field 'controller.kpp'; allowed: type, kp, ki, kd, anti_windup, e_int_max"),
-    ({"velocity": "psychic"}, "velocity: Input should be 'finite_difference' or 'true'"),
-    ({"dt": 0.0}, "dt: Input should be greater than or equal to 0.00001"),
-    ({"gravity": "lots"}, "gravity: Input should be a valid number"),
-    ({"model_error.mass": -1.0}, "model_error.mass: Input should be greater than -1"),
-    ({"warp": 9}, "unknown field 'warp'; allowed: id, title, text"),
-])
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        (
+            {"controller.type": "bang_bang"},
+            "controller.type: Input should be 'pd', 'pid', 'feedforward', 'computed_torque' or 'task_space'",
+        ),
+        ({"controller.kpp": 3.0}, "unknown field 'controller.kpp'; allowed: type, kp, ki, kd, anti_windup, e_int_max"),
+        ({"velocity": "psychic"}, "velocity: Input should be 'finite_difference' or 'true'"),
+        ({"dt": 0.0}, "dt: Input should be greater than or equal to 0.00001"),
+        ({"gravity": "lots"}, "gravity: Input should be a valid number"),
+        ({"model_error.mass": -1.0}, "model_error.mass: Input should be greater than -1"),
+        ({"warp": 9}, "unknown field 'warp'; allowed: id, title, text"),
+    ],
+)
 def test_bad_values_name_the_field_and_what_is_allowed(settings, message):
     with pytest.raises(LessonError) as err:
         load_lesson("pd-horizontal").apply(settings)

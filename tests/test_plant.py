@@ -26,17 +26,25 @@ def _free_swing(name: str, q0, seconds: float, fast: bool = True):
         q, v = plant.step(q, v, tau, DT)
         energies.append(plant.energy(q, v))
         kinetic.append(plant.dyn.kinetic_energy(q, v))
-    return np.array(energies), plant.energy(np.asarray(q0, float) if not plant.scalar else float(q0[0]),
-                                            0.0 if plant.scalar else np.zeros(robot.nv)), max(kinetic)
+    return (
+        np.array(energies),
+        plant.energy(
+            np.asarray(q0, float) if not plant.scalar else float(q0[0]), 0.0 if plant.scalar else np.zeros(robot.nv)
+        ),
+        max(kinetic),
+    )
 
 
-@pytest.mark.parametrize("name, q0, fast", [
-    ("single_joint", [0.3], True),
-    ("single_joint", [0.3], False),
-    ("planar_2r", [0.2, 0.9], True),
-    ("double_pendulum", [1.0, -0.5], True),
-    ("ur5", [0.0, -0.5, 0.8, -1.0, 0.5, 0.0], True),
-])
+@pytest.mark.parametrize(
+    "name, q0, fast",
+    [
+        ("single_joint", [0.3], True),
+        ("single_joint", [0.3], False),
+        ("planar_2r", [0.2, 0.9], True),
+        ("double_pendulum", [1.0, -0.5], True),
+        ("ur5", [0.0, -0.5, 0.8, -1.0, 0.5, 0.0], True),
+    ],
+)
 def test_unforced_frictionless_arm_keeps_its_energy(name, q0, fast):
     # The arm swings freely for 10 s at the default servo period; kinetic and potential
     # energy trade places but their sum must stay within 0.1 % of the energy that moves.
@@ -65,7 +73,7 @@ def test_rk4_is_fourth_order():
 
     def final(dt):
         q, v = np.array([0.2, 0.9]), np.zeros(2)
-        for _ in range(int(round(0.4 / dt))):
+        for _ in range(round(0.4 / dt)):
             q, v = plant.step(q, v, np.zeros(2), dt)
         return q
 
@@ -74,10 +82,11 @@ def test_rk4_is_fourth_order():
     assert 12 < ratio < 20
 
 
-def _run(name, ctrl, fast, model_error=ModelError(), torque_limit=None):
+def _run(name, ctrl, fast, model_error=None, torque_limit=None):
+    model_error = model_error or ModelError()
     robot = load_robot(name)
     plant = Plant(robot.model, 9.81, torque_limit, fast=fast)
-    kwargs = dict(kp=20.0, ki=4.0, kd=3.0)
+    kwargs = {"kp": 20.0, "ki": 4.0, "kd": 3.0}
     if CONTROLLERS[ctrl].uses_model:
         kwargs["model"] = controller_model(robot.model, 9.81, model_error, fast=fast)
     controller = CONTROLLERS[ctrl](robot.nv, plant.scalar, DT, **kwargs)

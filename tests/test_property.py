@@ -29,22 +29,38 @@ def _finite_or_none(value) -> bool:
 @given(
     robot=st.sampled_from(["single_joint", "planar_2r"]),
     ctrl=st.sampled_from(["pd", "pid", "feedforward", "computed_torque"]),
-    kp=GAIN, ki=GAIN, kd=GAIN,
-    mass=st.floats(-0.99, 10), com=st.floats(-0.99, 10), friction=st.floats(-1, 10),
+    kp=GAIN,
+    ki=GAIN,
+    kd=GAIN,
+    mass=st.floats(-0.99, 10),
+    com=st.floats(-0.99, 10),
+    friction=st.floats(-1, 10),
     limit=st.one_of(st.none(), st.floats(0.01, 1e4)),
     dt=st.sampled_from([1e-4, 1e-3, 5e-3, 0.02, 0.1]),
     velocity=st.sampled_from(["finite_difference", "true"]),
     anti_windup=st.sampled_from(["none", "clamp", "conditional"]),
 )
-def test_random_settings_never_escape(robot, ctrl, kp, ki, kd, mass, com, friction, limit, dt, velocity,
-                                      anti_windup):
-    lesson = lab.load_lesson("pd-gravity").apply({
-        "robot": robot, "duration": 0.3, "dt": dt, "velocity": velocity, "torque_limit": limit,
-        "controller.type": ctrl, "controller.kp": kp, "controller.ki": ki, "controller.kd": kd,
-        "controller.anti_windup": anti_windup, "controller.e_int_max": 1.0,
-        "model_error.mass": mass, "model_error.com": com, "model_error.friction": friction,
-        "reference.q": 0.5, "initial.q": 0.0,
-    })
+def test_random_settings_never_escape(robot, ctrl, kp, ki, kd, mass, com, friction, limit, dt, velocity, anti_windup):
+    lesson = lab.load_lesson("pd-gravity").apply(
+        {
+            "robot": robot,
+            "duration": 0.3,
+            "dt": dt,
+            "velocity": velocity,
+            "torque_limit": limit,
+            "controller.type": ctrl,
+            "controller.kp": kp,
+            "controller.ki": ki,
+            "controller.kd": kd,
+            "controller.anti_windup": anti_windup,
+            "controller.e_int_max": 1.0,
+            "model_error.mass": mass,
+            "model_error.com": com,
+            "model_error.friction": friction,
+            "reference.q": 0.5,
+            "initial.q": 0.0,
+        }
+    )
     result = run_one(lesson)
     out = to_json(lesson, {"base": result})
     json.dumps(out, allow_nan=False)  # no NaN or inf reaches the output
@@ -53,7 +69,7 @@ def test_random_settings_never_escape(robot, ctrl, kp, ki, kd, mass, com, fricti
         assert out["t_diverged"] is not None and 0 <= out["t_diverged"] <= 0.3 + dt
     else:
         assert out["t_diverged"] is None
-        assert result.log.n == int(round(0.3 / dt)) + 1
+        assert result.log.n == round(0.3 / dt) + 1
 
 
 def test_a_huge_gain_at_a_slow_servo_diverges_cleanly():

@@ -9,6 +9,6 @@ from tests.conftest import ROOT
 
 def test_readme_python_example_runs():
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Python API"):]
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    exec(compile(code, "README.md", "exec"), {})
+    section = text[text.index("## Python API") :]
+    code = re.search(r"```python\n(.*?)```", section, re.DOTALL).group(1)
+    exec(compile(code, "README.md", "exec"), {})  # noqa: S102 - the README's own example, run as written

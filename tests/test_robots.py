@@ -36,10 +36,12 @@ def _planar_2r_by_hand(q, v, g):
     M = np.array([[M11, M12], [M12, M22]])
     hh = m2 * L1 * r2 * math.sin(q[1])
     coriolis = np.array([-hh * (2 * v[0] * v[1] + v[1] ** 2), hh * v[0] ** 2])
-    grav = np.array([
-        (m1 * r1 + m2 * L1) * g * math.cos(q[0]) + m2 * r2 * g * math.cos(q[0] + q[1]),
-        m2 * r2 * g * math.cos(q[0] + q[1]),
-    ])
+    grav = np.array(
+        [
+            (m1 * r1 + m2 * L1) * g * math.cos(q[0]) + m2 * r2 * g * math.cos(q[0] + q[1]),
+            m2 * r2 * g * math.cos(q[0] + q[1]),
+        ]
+    )
     return M, coriolis + grav + 0.05 * np.asarray(v)
 
 

@@ -112,8 +112,7 @@ def mass_and_h(dyn, q, v):
 
 def simulate(robot, controller, reference, q0, seconds):
     plant = Plant(robot.model, 9.81)
-    sim = Simulation(plant, controller, reference, DT, "finite_difference", q0,
-                     capacity=int(seconds / DT) + 2)
+    sim = Simulation(plant, controller, reference, DT, "finite_difference", q0, capacity=int(seconds / DT) + 2)
     sim.run(seconds)
     return sim
 
@@ -191,8 +190,10 @@ def test_rotation_error_and_pose_errors_by_hand(ur5):
 def _check_twists(ref, times, h=1e-5, tol=1e-6):
     for t in times:
         X = ref(t).X.homogeneous
-        V_fd = (log_by_scipy(np.linalg.solve(X, ref(t + h).X.homogeneous))
-                - log_by_scipy(np.linalg.solve(X, ref(t - h).X.homogeneous))) / (2 * h)
+        V_fd = (
+            log_by_scipy(np.linalg.solve(X, ref(t + h).X.homogeneous))
+            - log_by_scipy(np.linalg.solve(X, ref(t - h).X.homogeneous))
+        ) / (2 * h)
         assert np.allclose(ref(t).V, V_fd, atol=tol), t  # [V_d] = X^-1 Xdot, in {d}
         Vdot_fd = (ref(t + h).V - ref(t - h).V) / (2 * h)
         assert np.allclose(ref(t).Vdot, Vdot_fd, atol=1e-4), t
@@ -271,8 +272,9 @@ def test_lambda_is_the_inverse_of_J_Minv_JT_for_the_ur5(ur5):
         Jfd = jacobian_fd(ur5, q)
         A = Jfd @ np.linalg.solve(M, Jfd.T)
         Lambda_def = np.linalg.inv(A)
-        exact = TaskSpace(6, False, DT, dyn, frame=ur5.ee_frame, se3_ref=se3.FixedTarget(fk(ur5, q)),
-                          damping=1e-9, **GAINS)
+        exact = TaskSpace(
+            6, False, DT, dyn, frame=ur5.ee_frame, se3_ref=se3.FixedTarget(fk(ur5, q)), damping=1e-9, **GAINS
+        )
         exact.compute(0.0, Sensed(q, v, np.zeros(6, bool)), None)
         scale = np.linalg.norm(Lambda_def, 2)
         assert np.linalg.norm(exact.Lambda - Lambda_def, 2) < 1e-6 * scale

@@ -18,9 +18,9 @@ import html
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
-from collections.abc import Callable
 
 import numpy as np
 import viser
@@ -49,8 +49,10 @@ DT_RANGE_MS = (0.2, 40.0)
 GRAVITY_RANGE = (0.0, 20.0)
 SYMBOL = {"kp": "Kp", "ki": "Ki", "kd": "Kd"}
 AXES = ({"ticks": {"show": False}}, {"size": 56, "ticks": {"show": False}})  # room for labels like -1,000
-LOCUS_AXES = ({"label": "Re(s) [1/s]", "ticks": {"show": False}},
-              {"label": "Im(s) [1/s]", "size": 60, "ticks": {"show": False}})
+LOCUS_AXES = (
+    {"label": "Re(s) [1/s]", "ticks": {"show": False}},
+    {"label": "Im(s) [1/s]", "size": 60, "ticks": {"show": False}},
+)
 DEFAULT_GAIN_TOP = {"kp": 20.0, "ki": 20.0, "kd": 10.0}
 
 
@@ -81,8 +83,12 @@ def escape(text: str) -> str:
 
 def lesson_markdown(lesson: Lesson) -> str:
     t = lesson.text
-    parts = [f"**{escape(lesson.title)}**", f"**Objective.** {escape(t.objective)}",
-             f"**Try this.** {escape(t.try_this)}", f"**Watch for.** {escape(t.watch_for)}"]
+    parts = [
+        f"**{escape(lesson.title)}**",
+        f"**Objective.** {escape(t.objective)}",
+        f"**Try this.** {escape(t.try_this)}",
+        f"**Watch for.** {escape(t.watch_for)}",
+    ]
     if t.key_equation:
         # a code span shows its text literally (no HTML inside it): only backticks must go
         parts.append(f"**Key equation.**\n\n`{t.key_equation.strip().replace('`', chr(39))}`")
@@ -180,8 +186,13 @@ class TabApp:
     def _build_static(self, lesson: Lesson) -> None:
         gui = self.gui
         gui.add_markdown("**Torque Lab** · Modern Robotics 11.4, motion control with torque inputs", order=0)
-        self.lesson_picker = gui.add_dropdown("Lesson", list(self._lessons), initial_value=self._label_of(lesson),
-                                              order=1, hint="Switching loads the lesson's preset")
+        self.lesson_picker = gui.add_dropdown(
+            "Lesson",
+            list(self._lessons),
+            initial_value=self._label_of(lesson),
+            order=1,
+            hint="Switching loads the lesson's preset",
+        )
         self.run_buttons = gui.add_button_group("Run", ("Play", "Pause", "Step", "Reset"), order=2)
         self.speed = gui.add_slider("Speed", 0.1, 1.0, 0.05, 1.0, order=3, hint="Simulated seconds per wall second")
         self.status = gui.add_markdown("starting…", order=4)
@@ -189,12 +200,19 @@ class TabApp:
         self.run_buttons.on_click(self._guard(self._on_run_button))
         self.speed.on_update(self._guard(lambda _: self.session.set_speed(self.speed.value)))
         with gui.add_folder("Presets", order=40, expand_by_default=False):
-            self.upload = gui.add_upload_button("Upload preset (.toml)", icon=viser.Icon.UPLOAD,
-                                                hint=f"A lesson preset, at most {MAX_PRESET_BYTES // 1024} KiB")
-            self.save_toml = gui.add_button("Save settings (TOML)", icon=viser.Icon.DOWNLOAD,
-                                            hint="The current settings as a preset `lab run` accepts")
-            self.save_csv = gui.add_button("Download run (CSV)", icon=viser.Icon.TABLE,
-                                           hint="The run so far, in the `lab run --csv` format")
+            self.upload = gui.add_upload_button(
+                "Upload preset (.toml)",
+                icon=viser.Icon.UPLOAD,
+                hint=f"A lesson preset, at most {MAX_PRESET_BYTES // 1024} KiB",
+            )
+            self.save_toml = gui.add_button(
+                "Save settings (TOML)",
+                icon=viser.Icon.DOWNLOAD,
+                hint="The current settings as a preset `lab run` accepts",
+            )
+            self.save_csv = gui.add_button(
+                "Download run (CSV)", icon=viser.Icon.TABLE, hint="The run so far, in the `lab run --csv` format"
+            )
             self.preset_message = gui.add_markdown("")
         self.upload.on_upload(self._guard(self._on_upload))
         self.save_toml.on_click(self._guard(self._on_save_toml))
@@ -217,52 +235,91 @@ class TabApp:
             options = list(dict.fromkeys(lesson.controllers or [spec.type]))
             if spec.type not in options:
                 options.insert(0, spec.type)
-            controller = gui.add_dropdown("Controller", options, initial_value=spec.type,
-                                          hint="Control law (Eq. 11.24, 11.36, 11.37)")
+            controller = gui.add_dropdown(
+                "Controller", options, initial_value=spec.type, hint="Control law (Eq. 11.24, 11.36, 11.37)"
+            )
             gains = GainSliders()
             for name in ("kp", "ki", "kd"):
                 values = np.broadcast_to(np.asarray(getattr(spec, name), dtype=float), (nv,))
                 top, step = gain_range(name, values, th.get("ki_bound"))
-                gains.master[name] = gui.add_slider(SYMBOL[name], 0.0, top, step, float(values[0]),
-                                                    hint=self._gain_hint(name, spec.type))
-            anti_windup = gui.add_dropdown("anti-windup", list(ANTI_WINDUP), initial_value=spec.anti_windup,
-                                           hint="clamp the error integral, or freeze it while saturated")
+                gains.master[name] = gui.add_slider(
+                    SYMBOL[name], 0.0, top, step, float(values[0]), hint=self._gain_hint(name, spec.type)
+                )
+            anti_windup = gui.add_dropdown(
+                "anti-windup",
+                list(ANTI_WINDUP),
+                initial_value=spec.anti_windup,
+                hint="clamp the error integral, or freeze it while saturated",
+            )
             if nv > 1 and spec.type != "task_space":  # task-space gains are per axis of the twist, not per joint
                 with gui.add_folder("Per-joint gains", expand_by_default=False):
                     for name in ("kp", "ki", "kd"):
                         values = np.broadcast_to(np.asarray(getattr(spec, name), dtype=float), (nv,))
                         gains.joints[name] = []
                         for j in range(nv):
-                            top, step = gain_range(name, values[j:j + 1])
+                            top, step = gain_range(name, values[j : j + 1])
                             gains.joints[name].append(
-                                gui.add_slider(f"{SYMBOL[name]}[{j}]", 0.0, top, step, float(values[j]),
-                                               hint=robot.joint_names[j]))
+                                gui.add_slider(
+                                    f"{SYMBOL[name]}[{j}]", 0.0, top, step, float(values[j]), hint=robot.joint_names[j]
+                                )
+                            )
         me = lesson.model_error
         with gui.add_folder("Model error", order=12, expand_by_default=False) as model_folder:
-            mass = gui.add_slider("mass error", *MODEL_ERROR_RANGE, 0.05, me.mass,
-                                  hint="M~ = (1 + error) M: relative error of masses and inertias")
-            com = gui.add_slider("CoM error", *MODEL_ERROR_RANGE, 0.05, me.com,
-                                 hint="relative error of the centre-of-mass distances")
-            friction = gui.add_slider("friction error", *FRICTION_ERROR_RANGE, 0.05, me.friction,
-                                      hint="b~ = (1 + error) b")
-            gravity_in_model = gui.add_checkbox("gravity in model", me.gravity,
-                                                hint="does h~ include gravity?")
+            mass = gui.add_slider(
+                "mass error",
+                *MODEL_ERROR_RANGE,
+                0.05,
+                me.mass,
+                hint="M~ = (1 + error) M: relative error of masses and inertias",
+            )
+            com = gui.add_slider(
+                "CoM error", *MODEL_ERROR_RANGE, 0.05, me.com, hint="relative error of the centre-of-mass distances"
+            )
+            friction = gui.add_slider(
+                "friction error", *FRICTION_ERROR_RANGE, 0.05, me.friction, hint="b~ = (1 + error) b"
+            )
+            gravity_in_model = gui.add_checkbox("gravity in model", me.gravity, hint="does h~ include gravity?")
         with gui.add_folder("Robot and servo", order=13, expand_by_default=False) as servo_folder:
             lim = lesson.torque_limit
             lim_max = float(np.max(np.atleast_1d(lim))) if lim is not None else 0.0
             lim_top = nice_ceil(max(3.0 * lim_max, 5.0))
             limit_on = gui.add_checkbox("torque limit on", lim is not None, hint="saturate tau at +-limit")
-            limit = gui.add_slider("torque limit", 0.1, lim_top, nice_ceil(lim_top / 500.0),
-                                   lim_max if lim is not None else min(lim_top, 2.0),
-                                   disabled=lim is None, hint="[N m], all joints")
-            velocity = gui.add_dropdown("velocity sensing", ["finite_difference", "true"],
-                                        initial_value=lesson.velocity,
-                                        hint="(q_k - q_k-1) / dt as in Figure 11.15, or the true velocity")
+            limit = gui.add_slider(
+                "torque limit",
+                0.1,
+                lim_top,
+                nice_ceil(lim_top / 500.0),
+                lim_max if lim is not None else min(lim_top, 2.0),
+                disabled=lim is None,
+                hint="[N m], all joints",
+            )
+            velocity = gui.add_dropdown(
+                "velocity sensing",
+                ["finite_difference", "true"],
+                initial_value=lesson.velocity,
+                hint="(q_k - q_k-1) / dt as in Figure 11.15, or the true velocity",
+            )
             dt_ms = gui.add_slider("servo period [ms]", *DT_RANGE_MS, 0.1, lesson.dt * 1e3, hint="dt")
             gravity = gui.add_slider("gravity [m/s^2]", *GRAVITY_RANGE, 0.01, lesson.gravity, hint="g")
-        self.controls = LessonControls(text_folder, text, controller_folder, controller, gains, anti_windup,
-                                       model_folder, mass, com, friction, gravity_in_model, servo_folder,
-                                       limit_on, limit, velocity, dt_ms, gravity)
+        self.controls = LessonControls(
+            text_folder,
+            text,
+            controller_folder,
+            controller,
+            gains,
+            anti_windup,
+            model_folder,
+            mass,
+            com,
+            friction,
+            gravity_in_model,
+            servo_folder,
+            limit_on,
+            limit,
+            velocity,
+            dt_ms,
+            gravity,
+        )
         self._wire_controls(self.controls, nv)
         self._update_enabled(lesson)
         # plots and analysis
@@ -274,8 +331,9 @@ class TabApp:
             self._analysis_order = list(dict.fromkeys([*lesson.analysis, "theory", "routh", "root_locus"]))
             with self.analysis_container:
                 self.theory_md = gui.add_markdown("", order=self._panel_order("theory"))
-                self.routh_md = gui.add_markdown("", order=self._panel_order("routh"),
-                                                 visible="routh" in lesson.analysis)
+                self.routh_md = gui.add_markdown(
+                    "", order=self._panel_order("routh"), visible="routh" in lesson.analysis
+                )
                 self.variants_md = gui.add_markdown("", order=10, visible=bool(lesson.variants))
         self._locus_handle = None
         self._new_grid(lesson)
@@ -291,16 +349,26 @@ class TabApp:
             self.target_view = None
         if self.session.task_space:
             self._views += 1
-            self.target_view = TargetView(self.client, f"/target{self._views}", self._guard_move(self._on_target_moved),
-                                          scale=0.15 if robot.nv > 1 else 0.1)
+            self.target_view = TargetView(
+                self.client,
+                f"/target{self._views}",
+                self._guard_move(self._on_target_moved),
+                scale=0.15 if robot.nv > 1 else 0.1,
+            )
         self.robot_view.show_ghost(spec.type != "task_space")
         self._drawn.update(version=-1, status=None, analysis=None)
         self._next = dict.fromkeys(self._next, 0.0)
 
     def _remove_lesson(self) -> None:
         c = self.controls
-        for h in (c.text_folder, c.controller_folder, c.model_folder, c.servo_folder,
-                  self.plot_handles.container, self.analysis_container):
+        for h in (
+            c.text_folder,
+            c.controller_folder,
+            c.model_folder,
+            c.servo_folder,
+            self.plot_handles.container,
+            self.analysis_container,
+        ):
             h.remove()
         self.controls = None
 
@@ -342,7 +410,7 @@ class TabApp:
             from lab.runner import build
 
             return theory(build(lesson))
-        except Exception:
+        except Exception:  # noqa: BLE001 - a failure here must not take the tab or the server down
             return {}
 
     def _update_enabled(self, lesson: Lesson) -> None:
@@ -370,7 +438,7 @@ class TabApp:
                 fn(event)
             except LabError as exc:
                 self._say(str(exc))
-            except Exception as exc:  # keep the tab alive whatever happens
+            except Exception as exc:  # noqa: BLE001 - keep the tab alive whatever happens
                 self._say(f"internal error: {type(exc).__name__}: {exc}")
                 import traceback
 
@@ -403,12 +471,15 @@ class TabApp:
         c.mass.on_update(self._guard(lambda e: self._change({"model_error.mass": c.mass.value})))
         c.com.on_update(self._guard(lambda e: self._change({"model_error.com": c.com.value})))
         c.friction.on_update(self._guard(lambda e: self._change({"model_error.friction": c.friction.value})))
-        c.gravity_in_model.on_update(self._guard(
-            lambda e: self._change({"model_error.gravity": c.gravity_in_model.value})))
-        c.limit_on.on_update(self._guard(lambda e: self._change(
-            {"torque_limit": c.limit.value if c.limit_on.value else None})))
-        c.limit.on_update(self._guard(lambda e: self._change({"torque_limit": c.limit.value})
-                                      if c.limit_on.value else None))
+        c.gravity_in_model.on_update(
+            self._guard(lambda e: self._change({"model_error.gravity": c.gravity_in_model.value}))
+        )
+        c.limit_on.on_update(
+            self._guard(lambda e: self._change({"torque_limit": c.limit.value if c.limit_on.value else None}))
+        )
+        c.limit.on_update(
+            self._guard(lambda e: self._change({"torque_limit": c.limit.value}) if c.limit_on.value else None)
+        )
         c.velocity.on_update(self._guard(lambda e: self._change({"velocity": c.velocity.value})))
         c.dt_ms.on_update(self._guard(lambda e: self._change({"dt": round(c.dt_ms.value, 4) * 1e-3})))
         c.gravity.on_update(self._guard(lambda e: self._change({"gravity": c.gravity.value})))
@@ -434,7 +505,7 @@ class TabApp:
                 self._message = None
             except LabError as exc:
                 self.server.jobs.submit(self._say, str(exc))
-            except Exception as exc:  # never into viser's event loop
+            except Exception as exc:  # noqa: BLE001 - never into viser's event loop
                 self.server.jobs.submit(self._say, f"internal error: {type(exc).__name__}: {exc}")
 
         return on_gain
@@ -477,9 +548,16 @@ class TabApp:
         self._set_quietly(c.controller, lesson.controller.type)
         self._set_quietly(c.anti_windup, lesson.controller.anti_windup)
         me = lesson.model_error
-        for h, v in ((c.mass, me.mass), (c.com, me.com), (c.friction, me.friction), (c.gravity_in_model, me.gravity),
-                     (c.limit_on, lesson.torque_limit is not None), (c.velocity, lesson.velocity),
-                     (c.dt_ms, lesson.dt * 1e3), (c.gravity, lesson.gravity)):
+        for h, v in (
+            (c.mass, me.mass),
+            (c.com, me.com),
+            (c.friction, me.friction),
+            (c.gravity_in_model, me.gravity),
+            (c.limit_on, lesson.torque_limit is not None),
+            (c.velocity, lesson.velocity),
+            (c.dt_ms, lesson.dt * 1e3),
+            (c.gravity, lesson.gravity),
+        ):
             self._set_quietly(h, v)
         self._update_enabled(lesson)
 
@@ -499,8 +577,12 @@ class TabApp:
 
     def _on_run_button(self, event) -> None:
         action = self.run_buttons.value
-        {"Play": self.session.play, "Pause": self.session.pause, "Step": self.session.step_once,
-         "Reset": self.session.reset}[action]()
+        {
+            "Play": self.session.play,
+            "Pause": self.session.pause,
+            "Step": self.session.step_once,
+            "Reset": self.session.reset,
+        }[action]()
 
     def _on_lesson_picked(self, event) -> None:
         lesson = self._lessons.get(self.lesson_picker.value)
@@ -521,14 +603,18 @@ class TabApp:
         file = self.upload.value
         name = file.name or "preset"
         if len(file.content) > MAX_PRESET_BYTES:
-            self._preset_say(f"Upload rejected: {name} is {len(file.content) // 1024} KiB; "
-                             f"a preset is at most {MAX_PRESET_BYTES // 1024} KiB.")
+            self._preset_say(
+                f"Upload rejected: {name} is {len(file.content) // 1024} KiB; "
+                f"a preset is at most {MAX_PRESET_BYTES // 1024} KiB."
+            )
             return
         try:
             lesson = lesson_from_text(file.content, name)
             if lesson.robot not in robot_names():
-                raise LessonError(f"{name}: robot: an uploaded preset must name one of the lab's robots "
-                                  f"({', '.join(robot_names())}), got {lesson.robot!r}")
+                raise LessonError(
+                    f"{name}: robot: an uploaded preset must name one of the lab's robots "
+                    f"({', '.join(robot_names())}), got {lesson.robot!r}"
+                )
             load_robot(lesson.robot)
         except LabError as exc:
             self._preset_say(f"Upload rejected: {exc}")
@@ -553,8 +639,9 @@ class TabApp:
 
     def _on_save_csv(self, event) -> None:
         lesson = self.session.lesson
-        self.client.send_file_download(f"{lesson.id}-run.csv", self.session.csv().encode("utf-8"),
-                                       save_immediately=True)
+        self.client.send_file_download(
+            f"{lesson.id}-run.csv", self.session.csv().encode("utf-8"), save_immediately=True
+        )
 
     # --- drawing (on the simulation thread, outside the session lock) ------------------------
 
@@ -585,8 +672,12 @@ class TabApp:
                 self.client.add_notification("Run diverged", f.notice, color="red", with_close_button=True)
             with session.lock:  # the analysis job adds variants while we read
                 a = session.analysis
-                a = dataclasses.replace(a, variants=dict(a.variants), variant_errors=dict(a.variant_errors),
-                                        variant_pose=dict(a.variant_pose))
+                a = dataclasses.replace(
+                    a,
+                    variants=dict(a.variants),
+                    variant_errors=dict(a.variant_errors),
+                    variant_pose=dict(a.variant_pose),
+                )
                 a_id = id(session.analysis)
             a_key = (a_id, a.generation, len(a.variants), len(a.variant_errors), a.final_metrics is not None)
             analysis_changed = a_key != self._drawn["analysis"]
@@ -605,8 +696,12 @@ class TabApp:
 
     def _status_text(self, f: Frame) -> str:
         lesson = self.session.lesson
-        state = {RUNNING: "running", PAUSED: "paused", COMPLETE: "**run complete** (Reset restarts)",
-                 DIVERGED: "**diverged**"}[f.state]
+        state = {
+            RUNNING: "running",
+            PAUSED: "paused",
+            COMPLETE: "**run complete** (Reset restarts)",
+            DIVERGED: "**diverged**",
+        }[f.state]
         line = f"t = {f.t:6.3f} s of {lesson.duration:g} s · {state} · speed {f.speed:.2g}x"
         if f.notice:
             line += f"\n\n<span style='color:#c92a2a'>**{escape(f.notice)}**</span>"
@@ -654,8 +749,15 @@ class TabApp:
                     handle.remove()
                 with ph.container:
                     ph.uplots[name] = self.gui.add_uplot(
-                        pd.data, pd.series, title=title, scales={"x": {"time": False}, "y": {"auto": True}},
-                        axes=AXES, height=PLOT_HEIGHT, order=order, legend={"show": True, "live": False})
+                        pd.data,
+                        pd.series,
+                        title=title,
+                        scales={"x": {"time": False}, "y": {"auto": True}},
+                        axes=AXES,
+                        height=PLOT_HEIGHT,
+                        order=order,
+                        legend={"show": True, "live": False},
+                    )
                 ph.keys[name] = pd.key
             else:
                 handle.data = pd.data
@@ -665,8 +767,16 @@ class TabApp:
         # overlays of the variants (for the error and effort plots)
         overlays = []
         for name, result in a.variants.items():
-            overlays.append(plots.overlay_of(name, lesson.variant_label(name), result.log, result.lesson.dt,
-                                             bool(result.metrics.get("diverged")), a.variant_pose.get(name)))
+            overlays.append(
+                plots.overlay_of(
+                    name,
+                    lesson.variant_label(name),
+                    result.log,
+                    result.lesson.dt,
+                    bool(result.metrics.get("diverged")),
+                    a.variant_pose.get(name),
+                )
+            )
         self._overlays = overlays
         if lesson.variants:
             rows = []
@@ -677,11 +787,15 @@ class TabApp:
                     extra = " · **diverged**" if m.get("diverged") else ""
                     if m.get("position_error_rms") is not None:  # task space: the hand's error
                         rms, last = m.get("position_error_rms"), m.get("position_error_final")
-                        rows.append(f"- *{label}*: hand position error RMS {plots._fmt(rms, ' m')}, "
-                                    f"final {plots._fmt(last, ' m')}{extra}")
+                        rows.append(
+                            f"- *{label}*: hand position error RMS {plots._fmt(rms, ' m')}, "
+                            f"final {plots._fmt(last, ' m')}{extra}"
+                        )
                     else:
-                        rows.append(f"- *{label}*: RMS error {plots._fmt(m.get('rms_error'), ' rad')}, "
-                                    f"final error {plots._fmt(m.get('steady_state_error'), ' rad')}{extra}")
+                        rows.append(
+                            f"- *{label}*: RMS error {plots._fmt(m.get('rms_error'), ' rad')}, "
+                            f"final error {plots._fmt(m.get('steady_state_error'), ' rad')}{extra}"
+                        )
                 elif name in a.variant_errors:
                     rows.append(f"- *{label}*: {escape(a.variant_errors[name])}")
                 else:
@@ -691,17 +805,24 @@ class TabApp:
         th = a.theory or {}
         kp, kd, ki = a.gains if a.gains is not None else (0.0, 0.0, 0.0)
         if "routh" in lesson.analysis:
-            self.routh_md.content = "**Routh array** of M s³ + (b + Kd) s² + Kp s + Ki\n\n" + \
-                plots.routh_markdown(th, a.locus_mb, kp, kd, ki)
+            self.routh_md.content = "**Routh array** of M s³ + (b + Kd) s² + Kp s + Ki\n\n" + plots.routh_markdown(
+                th, a.locus_mb, kp, kd, ki
+            )
         if "root_locus" in lesson.analysis and a.root_locus is not None:
             pd = plots.root_locus_plot(a.root_locus, ki, th.get("ki_bound"), th.get("ki_crossing"))
             if self._locus_handle is not None:
                 self._locus_handle.remove()
             with self.analysis_container:
                 self._locus_handle = self.gui.add_uplot(
-                    pd.data, pd.series, title="Root locus in Ki (Figure 11.14)",
-                    scales=pd.scales, axes=LOCUS_AXES, height=300, order=self._panel_order("root_locus"),
-                    legend={"show": True, "live": False})
+                    pd.data,
+                    pd.series,
+                    title="Root locus in Ki (Figure 11.14)",
+                    scales=pd.scales,
+                    axes=LOCUS_AXES,
+                    height=300,
+                    order=self._panel_order("root_locus"),
+                    legend={"show": True, "live": False},
+                )
 
     def _draw_metrics(self, session: Session, f: Frame) -> None:
         a = session.analysis
@@ -715,8 +836,11 @@ class TabApp:
             vals = self._pose_cache.values[: self._pose_cache.done] if self._pose_cache else np.zeros((0, 2))
             vals = vals[np.isfinite(vals).all(axis=1)]
             if len(vals):
-                measured.update(position_error_final=float(vals[-1, 0]), rotation_error_final=float(vals[-1, 1]),
-                                position_error_rms=float(np.sqrt(np.mean(vals[:, 0] ** 2))))
+                measured.update(
+                    position_error_final=float(vals[-1, 0]),
+                    rotation_error_final=float(vals[-1, 1]),
+                    position_error_rms=float(np.sqrt(np.mean(vals[:, 0] ** 2))),
+                )
         self.theory_md.content = "**Theory vs measured**\n\n" + plots.theory_markdown(th, measured, final, scalar, pid)
 
     # --- for tests and the benchmark ----------------------------------------------------------

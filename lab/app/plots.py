@@ -42,7 +42,7 @@ class TimeGrid:
 
     def __init__(self, duration: float, dt: float, points: int = MAX_POINTS) -> None:
         """`points`: samples on the grid (fewer for many joints: every curve is resent each update)."""
-        n_total = int(round(duration / dt))  # the run logs n_total + 1 samples
+        n_total = round(duration / dt)  # the run logs n_total + 1 samples
         self.stride = max(1, math.ceil((n_total + 1) / points))
         self.idx = np.arange(0, n_total + 1, self.stride)  # (P,)
         self.t = self.idx * dt  # (P,) [s]
@@ -94,8 +94,16 @@ class Overlay(NamedTuple):
 def overlay_of(name: str, label: str, log, dt: float, diverged: bool = False, pose=None) -> Overlay:
     tau = np.asarray(log.tau)
     pose_t, pose_err = pose if pose is not None else (None, None)
-    return Overlay(name, label, np.asarray(log.t), np.asarray(log.e), np.cumsum(np.sum(tau**2, axis=1)) * dt,
-                   diverged, pose_t, pose_err)
+    return Overlay(
+        name,
+        label,
+        np.asarray(log.t),
+        np.asarray(log.e),
+        np.cumsum(np.sum(tau**2, axis=1)) * dt,
+        diverged,
+        pose_t,
+        pose_err,
+    )
 
 
 def _clip(y: np.ndarray, bound: float) -> np.ndarray:
@@ -128,16 +136,20 @@ class PoseErrorCache:
             self.values[:] = np.nan
         m = int(np.searchsorted(self.grid.idx, log.n))
         if ref is not None and m > self.done:
-            self.values[self.done:m] = pose_error_samples(log, ref, self.model, self.fid, self.grid.idx[self.done:m],
-                                                          self.data)
+            self.values[self.done : m] = pose_error_samples(
+                log, ref, self.model, self.fid, self.grid.idx[self.done : m], self.data
+            )
         self.done = max(self.done, m)
         return self.values
 
 
 def pose_error_plot(grid: TimeGrid, values: np.ndarray, overlays: list[Overlay]) -> PlotData:
     """The hand's position error [m] and rotation error [rad]; variants' position error dashed."""
-    series = [{"label": "t [s]"}, _line("position |p_d - p| [m]", JOINT_COLORS[0], 2.0),
-              _line("rotation [rad]", JOINT_COLORS[1], 1.5)]
+    series = [
+        {"label": "t [s]"},
+        _line("position |p_d - p| [m]", JOINT_COLORS[0], 2.0),
+        _line("rotation [rad]", JOINT_COLORS[1], 1.5),
+    ]
     data = [grid.t, values[:, 0].copy(), values[:, 1].copy()]
     used = [o for o in overlays if o.pose_err is not None]
     ys = [(o.diverged, grid.resample(o.pose_t, o.pose_err[:, :1])[:, 0]) for o in used]
@@ -185,7 +197,7 @@ def error_plot(grid: TimeGrid, log, nv: int, overlays: list[Overlay]) -> PlotDat
 
 def torque_plot(grid: TimeGrid, log, nv: int, torque_limit) -> PlotData:
     """tau per joint, with the torque limit(s) drawn as red dashed lines at +-limit."""
-    series, data, live = _joint_lines(grid, log.tau, log.n, nv, "tau")
+    series, data, _live = _joint_lines(grid, log.tau, log.n, nv, "tau")
     limits: list[float] = []
     if torque_limit is not None:
         limits = sorted({float(x) for x in np.atleast_1d(np.asarray(torque_limit, dtype=float))})[:3]
@@ -244,8 +256,11 @@ class LyapunovCache:
         for i in range(self.done, m):
             k = self.grid.idx[i]
             e, qdot = log.e[k], log.qdot[k]
-            kin = 0.5 * self.scalar_M * qdot[0] ** 2 if self.scalar_M is not None else \
-                0.5 * qdot @ self.mass_matrix(log.q[k]) @ qdot
+            kin = (
+                0.5 * self.scalar_M * qdot[0] ** 2
+                if self.scalar_M is not None
+                else 0.5 * qdot @ self.mass_matrix(log.q[k]) @ qdot
+            )
             self.V[i] = 0.5 * float(e @ (kp * e)) + kin
         self.done = max(self.done, m)
         return self.V
@@ -283,8 +298,14 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
     if ki_crossing is not None and ki_crossing > 0 and len(rl.gains):
         r = np.asarray(rl.roots[int(np.argmin(np.abs(np.asarray(rl.gains) - ki_crossing)))])
         crossing = r[np.argsort(-r.real)[:2]]  # the pair that crosses the jw axis
-    groups = [("upper", upper), ("lower", lower), ("real", real), ("Ki = 0", open_loop),
-              ("current Ki", current), ("crossing", crossing)]
+    groups = [
+        ("upper", upper),
+        ("lower", lower),
+        ("real", real),
+        ("Ki = 0", open_loop),
+        ("current Ki", current),
+        ("crossing", crossing),
+    ]
     xs = np.concatenate([g.real for _, g in groups])
     order = np.argsort(xs, kind="stable")
     x = xs[order]
@@ -292,7 +313,7 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
     offset = 0
     for name, g in groups:
         col = np.full(xs.size, np.nan)
-        col[offset:offset + g.size] = 0.0 if name == "real" else g.imag
+        col[offset : offset + g.size] = 0.0 if name == "real" else g.imag
         offset += g.size
         columns.append(col[order])
     im_extent = max(float(np.max(np.abs(roots.imag))) if roots.size else 1.0, 1e-3)
@@ -301,8 +322,10 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
     lo, hi = float(np.min(finite.real)), max(float(np.max(finite.real)), 0.0)
     pad = 0.06 * max(hi - lo, 1e-3)
     y_top = 1.15 * max(im_extent, 0.15 * (hi - lo))
-    scales = {"x": {"time": False, "auto": False, "range": [lo - pad, hi + pad]},
-              "y": {"auto": False, "range": [-y_top, y_top]}}
+    scales = {
+        "x": {"time": False, "auto": False, "range": [lo - pad, hi + pad]},
+        "y": {"auto": False, "range": [-y_top, y_top]},
+    }
     series = (
         {"label": "Re(s)"},
         _line("locus Im>0", "#1f77b4", 2.0),
@@ -316,8 +339,13 @@ def root_locus_plot(rl, ki: float, ki_bound: float | None, ki_crossing: float | 
 
 
 def _points(label: str, color: str, size: float) -> dict:
-    return {"label": label, "stroke": color, "fill": color, "width": 0,
-            "points": {"show": True, "size": size, "fill": color, "stroke": color}}
+    return {
+        "label": label,
+        "stroke": color,
+        "fill": color,
+        "width": 0,
+        "points": {"show": True, "size": size, "fill": color, "stroke": color},
+    }
 
 
 def routh_markdown(theory: dict, M_b: tuple[float, float] | None, kp: float, kd: float, ki: float) -> str:
@@ -334,11 +362,13 @@ def routh_markdown(theory: dict, M_b: tuple[float, float] | None, kp: float, kd:
         lines.append(f"| {r} | {ex} | {v:.4g}{mark} |")
     bound = theory.get("ki_bound")
     n_rhp = theory.get("rhp_poles") or 0
-    verdict = ("stable: all three poles in the left half-plane" if n_rhp == 0
-               else f"**unstable: {n_rhp} poles in the right half-plane**")
+    verdict = (
+        "stable: all three poles in the left half-plane"
+        if n_rhp == 0
+        else f"**unstable: {n_rhp} poles in the right half-plane**"
+    )
     lines.append("")
-    lines.append(f"M = {M:.4g}, b = {b:.4g}: 0 < Ki < (b + Kd) Kp / M = **{bound:.4g}**. "
-                 f"Now Ki = {ki:.4g}: {verdict}.")
+    lines.append(f"M = {M:.4g}, b = {b:.4g}: 0 < Ki < (b + Kd) Kp / M = **{bound:.4g}**. Now Ki = {ki:.4g}: {verdict}.")
     return "\n".join(lines)
 
 
@@ -357,32 +387,50 @@ def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool, pid
     """Predicted (linear theory) vs measured numbers as a table."""
     label = "measured" if final else "measured so far"
     extra = ""
-    pose = [(name, key, unit) for name, key, unit in (
-        ("hand position error, final", "position_error_final", " m"),
-        ("hand position error, RMS", "position_error_rms", " m"),
-        ("hand rotation error, final", "rotation_error_final", " rad")) if measured.get(key) is not None]
+    pose = [
+        (name, key, unit)
+        for name, key, unit in (
+            ("hand position error, final", "position_error_final", " m"),
+            ("hand position error, RMS", "position_error_rms", " m"),
+            ("hand rotation error, final", "rotation_error_final", " rad"),
+        )
+        if measured.get(key) is not None
+    ]
     if pose:
-        extra = "\n\n| task space | " + label + " |\n|---|---|\n" + "\n".join(
-            f"| {name} | {_fmt(measured.get(key), unit)} |" for name, key, unit in pose)
+        extra = (
+            "\n\n| task space | "
+            + label
+            + " |\n|---|---|\n"
+            + "\n".join(f"| {name} | {_fmt(measured.get(key), unit)} |" for name, key, unit in pose)
+        )
     if not scalar:
         lines = [f"| | {label} |", "|---|---|"]
-        for name, key, unit, pct in (("overshoot (worst joint)", "overshoot", "", True),
-                                     ("settling time (2 %, worst joint)", "settling_time", " s", False),
-                                     ("final error (largest joint)", "steady_state_error", " rad", False),
-                                     ("RMS error ‖e‖", "rms_error", " rad", False), ("effort", "effort", "", False)):
+        for name, key, unit, pct in (
+            ("overshoot (worst joint)", "overshoot", "", True),
+            ("settling time (2 %, worst joint)", "settling_time", " s", False),
+            ("final error (largest joint)", "steady_state_error", " rad", False),
+            ("RMS error ‖e‖", "rms_error", " rad", False),
+            ("effort", "effort", "", False),
+        ):
             if pose and key != "effort" and measured.get(key) is None:
                 continue  # task space: the joint errors against a dummy q_d mean nothing
             lines.append(f"| {name} | {_fmt(measured.get(key), unit, pct)} |")
         note = "Linear theory (zeta, omega_n, Routh) is for the single joint."
         return note + "\n\n" + ("\n".join(lines) if len(lines) > 2 else "") + extra
     lines = [f"| | predicted | {label} |", "|---|---|---|"]
-    lines.append(f"| overshoot | {_fmt(theory.get('predicted_overshoot'), pct=True)} "
-                 f"| {_fmt(measured.get('overshoot'), pct=True)} |")
-    lines.append(f"| settling time (2 %, 4/(zeta omega_n)) | {_fmt(theory.get('predicted_settling_time'), ' s')} "
-                 f"| {_fmt(measured.get('settling_time'), ' s')} |")
+    lines.append(
+        f"| overshoot | {_fmt(theory.get('predicted_overshoot'), pct=True)} "
+        f"| {_fmt(measured.get('overshoot'), pct=True)} |"
+    )
+    lines.append(
+        f"| settling time (2 %, 4/(zeta omega_n)) | {_fmt(theory.get('predicted_settling_time'), ' s')} "
+        f"| {_fmt(measured.get('settling_time'), ' s')} |"
+    )
     lines.append(f"| settling time (2 %, exact linear) | {_fmt(theory.get('linear_settling_time'), ' s')} | |")
-    lines.append(f"| steady-state error | {_fmt(theory.get('predicted_steady_state_error'), ' rad')} "
-                 f"| {_fmt(measured.get('steady_state_error'), ' rad')} |")
+    lines.append(
+        f"| steady-state error | {_fmt(theory.get('predicted_steady_state_error'), ' rad')} "
+        f"| {_fmt(measured.get('steady_state_error'), ' rad')} |"
+    )
     lines.append(f"| RMS error | | {_fmt(measured.get('rms_error'), ' rad')} |")
     lines.append(f"| effort | | {_fmt(measured.get('effort'))} |")
     head = ""
@@ -390,6 +438,8 @@ def theory_markdown(theory: dict, measured: dict, final: bool, scalar: bool, pid
         head = f"zeta = {_fmt(theory.get('zeta'))}, omega_n = {_fmt(theory.get('omega_n'), ' rad/s')}\n\n"
     tail = ""
     if pid:
-        tail = ("\n\nPredictions are the PD part's second-order numbers (Ki = 0); with Ki > 0 the error "
-                "dynamics are third order: see the root locus and the Routh array.")
+        tail = (
+            "\n\nPredictions are the PD part's second-order numbers (Ki = 0); with Ki > 0 the error "
+            "dynamics are third order: see the root locus and the Routh array."
+        )
     return head + "\n".join(lines) + tail

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any
+from typing import Any, Self
 
 import msgspec
 import viser
@@ -24,19 +24,29 @@ class ProbeClient:
 
     def __init__(self, url: str, width: int = 1280, height: int = 800) -> None:
         ws_url = url.replace("http://", "ws://").replace("https://", "wss://")
-        self._ws = connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                           open_timeout=10, compression=None)
+        self._ws = connect(
+            ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=10, compression=None
+        )
         self.received_bytes = 0
         self.received_messages = 0
         self._lock = threading.Lock()
         self._closed = False
         self._thread = threading.Thread(target=self._drain, name="probe-drain", daemon=True)
         self._thread.start()
-        self.send({
-            "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.5, -1.5, 0.5],
-            "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": height, "image_width": width,
-            "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0],
-        })
+        self.send(
+            {
+                "type": "ViewerCameraMessage",
+                "wxyz": [1.0, 0.0, 0.0, 0.0],
+                "position": [0.5, -1.5, 0.5],
+                "fov": 1.0,
+                "near": 0.01,
+                "far": 100.0,
+                "image_height": height,
+                "image_width": width,
+                "look_at": [0.0, 0.0, 0.0],
+                "up_direction": [0.0, 0.0, 1.0],
+            }
+        )
 
     def send(self, message: dict[str, Any]) -> None:
         with self._lock:
@@ -66,7 +76,7 @@ class ProbeClient:
         finally:
             self._thread.join(timeout=5)
 
-    def __enter__(self) -> ProbeClient:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:

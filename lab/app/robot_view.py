@@ -70,7 +70,7 @@ def _main_color(mesh: trimesh.Trimesh) -> np.ndarray:
         fc = np.asarray(visual.face_colors)
         if fc.size:
             return np.median(fc, axis=0).astype(np.uint8)
-    except Exception:
+    except (AttributeError, ValueError, TypeError):  # a visual trimesh cannot turn into colours
         pass
     return np.array([180, 180, 190, 255], dtype=np.uint8)
 
@@ -109,12 +109,14 @@ def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 @dataclass
@@ -170,8 +172,17 @@ class _UrdfPoser:
                 mult = 0.0
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], dtype=float)
             axis = axis / (np.linalg.norm(axis) or 1.0)
-            jp = _JointPose(frame, kind, q_index, q_fixed, mult, _quat_from_matrix(origin[:3, :3]),
-                            origin[:3, 3].copy(), origin[:3, :3].copy(), axis)
+            jp = _JointPose(
+                frame,
+                kind,
+                q_index,
+                q_fixed,
+                mult,
+                _quat_from_matrix(origin[:3, :3]),
+                origin[:3, 3].copy(),
+                origin[:3, :3].copy(),
+                axis,
+            )
             self._all.append(jp)
             if kind != "fixed" and q_index is not None:
                 self._moving.append(jp)
@@ -213,8 +224,7 @@ class RobotView:
         self.ghost_root = scene.add_frame(f"{prefix}/ghost", show_axes=False)
         with _load_lock:  # ViserUrdf reads the shared URDF's scene graph
             self._vis = ViserUrdf(client, urdf, root_node_name=f"{prefix}/robot")
-            self._ghost = ViserUrdf(client, urdf, root_node_name=f"{prefix}/ghost",
-                                    mesh_color_override=GHOST_RGBA)
+            self._ghost = ViserUrdf(client, urdf, root_node_name=f"{prefix}/ghost", mesh_color_override=GHOST_RGBA)
         for mesh in getattr(self._ghost, "_meshes", []):  # the ghost shows the moving links only
             if mesh.name.rsplit("/", 1)[0] == f"{prefix}/ghost/visual":  # fixed to the world: the stand
                 mesh.visible = False
@@ -237,8 +247,14 @@ class RobotView:
         has_meshes = urdf.scene is not None and len(urdf.scene.geometry)
         bounds = urdf.scene.bounds if has_meshes else np.array([[-0.5] * 3, [0.5] * 3])
         self.bounds = np.asarray(bounds, dtype=float)
-        self._floor = scene.add_grid(f"{prefix}/grid", width=4.0, height=4.0, cell_size=0.1, section_size=0.5,
-                                     position=(0.0, 0.0, float(min(self.bounds[0, 2], 0.0)) - 1e-3))
+        self._floor = scene.add_grid(
+            f"{prefix}/grid",
+            width=4.0,
+            height=4.0,
+            cell_size=0.1,
+            section_size=0.5,
+            position=(0.0, 0.0, float(min(self.bounds[0, 2], 0.0)) - 1e-3),
+        )
 
     def place_camera(self) -> None:
         """Look at the robot from the front (-y), a little from above."""
@@ -268,11 +284,13 @@ class RobotView:
         self._pose.set(q)
         q_des = np.asarray(q_des, dtype=float)
         now = time.perf_counter()
-        if self._last_q_des is None or (now >= self._ghost_due and not np.allclose(q_des, self._last_q_des, atol=1e-6)):
-            if np.all(np.isfinite(q_des)):
-                self._ghost_pose.set(q_des)
-                self._last_q_des = q_des.copy()
-                self._ghost_due = now + GHOST_PERIOD
+        moved = self._last_q_des is None or (
+            now >= self._ghost_due and not np.allclose(q_des, self._last_q_des, atol=1e-6)
+        )
+        if moved and np.all(np.isfinite(q_des)):
+            self._ghost_pose.set(q_des)
+            self._last_q_des = q_des.copy()
+            self._ghost_due = now + GHOST_PERIOD
         if self.multi:
             if run_id != self._run_id:
                 self._trail.clear()
@@ -295,8 +313,15 @@ class RobotView:
         pts = np.asarray(self._trail, dtype=np.float64)  # (N, 3)
         # one polyline node, replaced on each update (12 bytes a point: cheap to resend)
         self._trail_handle = self.client.scene.add_spline_catmull_rom(
-            f"{self.prefix}/trail", pts, curve_type="centripetal", tension=0.0, thickness=3.0,
-            thickness_units="screen", color=TRAIL_RGB, segments=max(1, len(pts) - 1))
+            f"{self.prefix}/trail",
+            pts,
+            curve_type="centripetal",
+            tension=0.0,
+            thickness=3.0,
+            thickness_units="screen",
+            color=TRAIL_RGB,
+            segments=max(1, len(pts) - 1),
+        )
 
     def clear_trail(self) -> None:
         self._trail.clear()
@@ -336,8 +361,9 @@ class TargetView:
     def __init__(self, client: viser.ClientHandle, prefix: str, on_move, scale: float = 0.18) -> None:
         self.client = client
         self.frame = client.scene.add_frame(f"{prefix}/target", axes_length=0.6 * scale, axes_radius=0.04 * scale)
-        self.gizmo = client.scene.add_transform_controls(f"{prefix}/target_gizmo", scale=scale, depth_test=False,
-                                                         opacity=0.8)
+        self.gizmo = client.scene.add_transform_controls(
+            f"{prefix}/target_gizmo", scale=scale, depth_test=False, opacity=0.8
+        )
         self.dragging = False
         self._due = 0.0
         self._on_move = on_move

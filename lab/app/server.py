@@ -83,8 +83,9 @@ class LabServer:
         self.jobs = ThreadPoolExecutor(ANALYSIS_WORKERS, thread_name_prefix="lab-analysis")
         # variants run in other processes: a UR5 variant is ~0.2 s of CPU, and in this
         # process it would hold the GIL that every tab's simulation thread needs
-        self.runs = ProcessPoolExecutor(run_workers(), mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_background_worker)
+        self.runs = ProcessPoolExecutor(
+            run_workers(), mp_context=multiprocessing.get_context("spawn"), initializer=_background_worker
+        )
         self.tabs: dict[int, TabApp] = {}
         self._tabs_lock = threading.Lock()
         self.requested_port = port
@@ -115,7 +116,7 @@ class LabServer:
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
             tab = TabApp(self, client, self.first_lesson)
-        except Exception:
+        except Exception:  # noqa: BLE001 - a failure here must not take the tab or the server down
             import traceback
 
             traceback.print_exc()
@@ -153,13 +154,20 @@ class LabServer:
         self.runs.shutdown(wait=True, cancel_futures=True)  # wait=False trips Python's atexit hook
 
 
-def serve(lesson: str | None = None, host: str = "127.0.0.1", port: int = 8080,
-          lessons_dir: Path | None = None, lite: bool = False) -> int:
+def serve(
+    lesson: str | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    lessons_dir: Path | None = None,
+    lite: bool = False,
+) -> int:
     """Run the browser lab until Ctrl-C. Returns the exit code (LabError propagates: exit 2)."""
     lab = LabServer(lesson, host, port, lessons_dir, lite)
     moved = f" (port {port} was busy)" if lab.port != port else ""
-    print(f"Torque Lab: lesson '{lab.first_lesson.id}' at {lab.url}{moved}"
-          f"{'  [lite rendering]' if lite else ''}", flush=True)
+    print(
+        f"Torque Lab: lesson '{lab.first_lesson.id}' at {lab.url}{moved}{'  [lite rendering]' if lite else ''}",
+        flush=True,
+    )
     if host in ("0.0.0.0", "::"):
         print("Torque Lab: listening on every network interface (classroom mode)", flush=True)
     try:

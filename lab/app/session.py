@@ -27,9 +27,9 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Executor, ThreadPoolExecutor
 from typing import Any, NamedTuple
-from collections.abc import Callable
 
 import numpy as np
 
@@ -143,7 +143,7 @@ def divergence_notice(built: Built, status) -> str:
     t = status.t_diverged if status.t_diverged is not None else float("nan")
     try:
         cause = likely_cause(built, theory(built), status.reason)
-    except Exception:  # the notice must never fail
+    except Exception:  # noqa: BLE001 - the notice must never fail
         cause = status.reason or "the state left the sane range"
     return f"Run diverged at t = {t:.3f} s. Likely cause: {cause}."
 
@@ -317,11 +317,13 @@ class Session:
         if target is None:
             return lesson
         X = target.X_end
-        return lesson.apply({
-            "reference.type": "se3_fixed",
-            "reference.position": [float(v) for v in X.translation],
-            "reference.rpy": [float(v) for v in pin.rpy.matrixToRpy(X.rotation)],
-        })
+        return lesson.apply(
+            {
+                "reference.type": "se3_fixed",
+                "reference.position": [float(v) for v in X.translation],
+                "reference.rpy": [float(v) for v in pin.rpy.matrixToRpy(X.rotation)],
+            }
+        )
 
     def set_speed(self, speed: float) -> None:
         with self._cond:
@@ -472,7 +474,7 @@ class Session:
             if cb is not None:
                 try:
                     cb(self)  # outside the lock: drawing never blocks the GUI callbacks
-                except Exception as exc:  # a drawing error must not kill the simulation
+                except Exception as exc:  # noqa: BLE001 - a drawing error must not kill the simulation
                     _report(exc)
             t2 = time.perf_counter()
             self.stats.tick_time += t2 - t1
@@ -501,8 +503,8 @@ class Session:
         wall = now - self._wall_anchor
         target = self._sim_anchor + self.speed * wall
         n_total = self._n_total()
-        max_steps = max(1, int(math.ceil(MAX_CATCH_UP * self.tick * self.speed / dt)))
-        want = int(math.floor((target - sim.t) / dt + 1e-9)) + 1 if target >= sim.t else 0
+        max_steps = max(1, math.ceil(MAX_CATCH_UP * self.tick * self.speed / dt))
+        want = math.floor((target - sim.t) / dt + 1e-9) + 1 if target >= sim.t else 0
         if self._force_step:
             want = max(want, 1)
         steps = min(want, max_steps, n_total + 1 - sim.k)
@@ -546,7 +548,7 @@ class Session:
             self._changed()
 
     def _n_total(self) -> int:
-        return int(round(self.lesson.duration / self.lesson.dt))
+        return round(self.lesson.duration / self.lesson.dt)
 
     def _restart_locked(self) -> None:
         if self.se3_target is not None:  # a dragged target: back to the lesson's own reference
@@ -609,7 +611,7 @@ class Session:
                 gains = (float(c.kp), float(c.kd), float(getattr(c, "ki", 0.0)))
                 if "root_locus" in lesson.analysis or "routh" in lesson.analysis:
                     rl = analysis.root_locus_ki(mb[0], mb[1], *gains)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - a failure here must not take the tab or the server down
             _report(exc)
             return
 
@@ -632,7 +634,7 @@ class Session:
                 if self._closed:
                     return
                 result, err = None, f"{type(exc).__name__}: {exc}"
-            except Exception as exc:  # a variant must never take the session down
+            except Exception as exc:  # noqa: BLE001 - a variant must never take the session down
                 result, err = None, f"{type(exc).__name__}: {exc}"
 
             pose = _pose_series(result) if result is not None else None
@@ -674,7 +676,7 @@ class Session:
         def job() -> None:
             try:
                 m = metrics_of(frozen)
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - a failure here must not take the tab or the server down
                 _report(exc)
                 return
             with self._cond:
@@ -702,7 +704,7 @@ def _pose_series(result) -> tuple[np.ndarray, np.ndarray] | None:
         idx = np.arange(0, result.log.n, max(1, result.log.n // POSE_POINTS))
         fid = b.robot.model.getFrameId(b.robot.ee_frame)
         return result.log.t[idx], pose_error_samples(result.log, b.se3_ref, b.robot.model, fid, idx)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - a failure here must not take the tab or the server down
         _report(exc)
         return None
 

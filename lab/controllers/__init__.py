@@ -9,8 +9,6 @@ from lab.controllers.pd import PD
 from lab.controllers.pid import PID
 from lab.controllers.task_space import TaskSpace
 
-CONTROLLERS: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (PD, PID, Feedforward, ComputedTorque, TaskSpace)
-}
+CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (PD, PID, Feedforward, ComputedTorque, TaskSpace)}
 
 __all__ = ["ANTI_WINDUP", "CONTROLLERS", "Controller", "Reference", "Sensed"]

@@ -123,8 +123,9 @@ class TaskSpace(Controller):
         **gains,
     ) -> None:
         if scalar or not hasattr(model, "model"):
-            raise ConfigError("controller.type: task_space needs a multi-joint robot "
-                              "(a pinocchio model, not the one-joint fast path)")
+            raise ConfigError(
+                "controller.type: task_space needs a multi-joint robot (a pinocchio model, not the one-joint fast path)"
+            )
         if not (np.isfinite(damping) and 0.0 < damping < 1.0):
             raise ConfigError(f"controller.damping: must be in (0, 1), got {damping}")
         if not (np.isfinite(null_damping) and 0.0 <= null_damping <= MAX_GAIN):
