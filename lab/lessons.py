@@ -17,6 +17,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from lab.exceptions import LessonError
+from lab.names import CHECKABLE
 from lab.paths import lessons_dir as default_lessons_dir
 
 MAX_PRESET_BYTES = 64 * 1024  # a preset is a page of text; anything larger is not one
@@ -26,38 +27,7 @@ ControllerName = Literal["pd", "pid", "feedforward", "computed_torque", "task_sp
 PlotName = Literal["error", "torque", "effort", "lyapunov", "position", "pose_error"]
 SE3_REFERENCES = ("se3_fixed", "se3_screw", "se3_circle")
 PanelName = Literal["theory", "routh", "root_locus"]
-METRIC_NAMES = (
-    "diverged",
-    "t_diverged",
-    "steady_state_error",
-    "overshoot",
-    "settling_time",
-    "rms_error",
-    "max_error",
-    "final_rms_error",
-    "effort",
-    "final_speed",
-    "lyapunov_max_increase",
-    "lyapunov_initial",
-    "zeta",
-    "omega_n",
-    "predicted_overshoot",
-    "predicted_settling_time",
-    "linear_overshoot",
-    "linear_settling_time",
-    "predicted_steady_state_error",
-    "ki_bound",
-    "ki_crossing",
-    "routh_first_column",
-    "rhp_poles",
-    "position_error_final",
-    "position_error_rms",
-    "position_error_max",
-    "rotation_error_final",
-    "rotation_error_rms",
-    "rotation_error_max",
-    "notice",
-)
+METRIC_NAMES = CHECKABLE
 
 
 class _Strict(BaseModel):

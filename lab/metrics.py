@@ -19,6 +19,7 @@ import control
 import numpy as np
 
 from lab.analysis import SETTLING_THRESHOLD
+from lab.names import MEASURED
 
 MIN_STEP = 1e-6  # [rad] a joint with less initial error than this has no step response
 
@@ -65,19 +66,7 @@ def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
     if status.reason:
         out["diverge_reason"] = status.reason
     if log.n == 0:
-        return out | dict.fromkeys(
-            [
-                "steady_state_error",
-                "overshoot",
-                "settling_time",
-                "rms_error",
-                "max_error",
-                "final_rms_error",
-                "effort",
-                "lyapunov_max_increase",
-                "final_speed",
-            ]
-        )
+        return out | dict.fromkeys(MEASURED)
     e = log.e
     err_norm = np.linalg.norm(e, axis=1)
     # a diverged run has no steady state: its last sane sample is not one

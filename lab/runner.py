@@ -21,6 +21,7 @@ from lab.ik import IKReference
 from lab.lessons import Lesson
 from lab.metrics import measure
 from lab.model import ModelError, controller_model
+from lab.names import THEORY, THEORY_DISPLAY_ONLY
 from lab.plant import Plant
 from lab.robots import Robot, load_robot
 from lab.sim import RunLog, Simulation
@@ -147,22 +148,7 @@ def build(lesson: Lesson, fast: bool = True) -> Built:
 
 def theory(built: Built) -> dict[str, Any]:
     """Linear-theory numbers for the lesson's current settings; None where they do not apply."""
-    out: dict[str, Any] = dict.fromkeys(
-        [
-            "zeta",
-            "omega_n",
-            "predicted_overshoot",
-            "predicted_settling_time",
-            "linear_overshoot",
-            "linear_settling_time",
-            "predicted_steady_state_error",
-            "ki_bound",
-            "ki_crossing",
-            "routh_first_column",
-            "closed_loop_poles",
-            "rhp_poles",
-        ]
-    )
+    out: dict[str, Any] = dict.fromkeys(THEORY + THEORY_DISPLAY_ONLY)
     dyn, c, lesson = built.plant.dyn, built.controller, built.lesson
     if not dyn.scalar or lesson.controller.type not in ("pd", "pid", "computed_torque"):
         return out

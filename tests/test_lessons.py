@@ -137,3 +137,21 @@ def test_a_bad_variant_is_caught_when_the_preset_loads():
     text = load_lesson("pd-horizontal").to_toml()
     with pytest.raises(LessonError, match="variants.fast: unknown field 'controller.kpp'"):
         lesson_from_text(text + '\n[variants.fast]\n"controller.kpp" = 3.0\n', "course.toml")
+
+
+@pytest.mark.parametrize("lesson_id", ["pid-routh", "task-space"])
+def test_checkable_metric_names_are_the_ones_a_run_reports(lesson_id):
+    from lab.lessons import METRIC_NAMES
+    from lab.names import THEORY_DISPLAY_ONLY
+    from lab.runner import run_one
+
+    lesson = load_lesson(lesson_id).apply({"duration": 0.2})
+    reported = (
+        set(run_one(lesson).metrics)
+        - set(THEORY_DISPLAY_ONLY)
+        - {"lesson", "variant", "diverge_reason", "diverge_hint"}
+    )
+    # the pose errors and the reach/singularity notice come only with an SE(3) reference
+    se3_only = {n for n in METRIC_NAMES if n.startswith(("position_error", "rotation_error"))} | {"notice"}
+    expected = set(METRIC_NAMES) - (set() if lesson.controller.type == "task_space" else se3_only)
+    assert reported == expected

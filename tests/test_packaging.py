@@ -25,28 +25,16 @@ def test_installed_lab_runs_from_another_folder(tmp_path):
             pytest.fail("the `lab` console script is not installed in CI")
         pytest.skip("package not installed (pip install .)")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    r = subprocess.run([exe, "list"], check=False, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120)
+
+    def run(*argv: str) -> subprocess.CompletedProcess:
+        return subprocess.run(argv, check=False, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120)
+
+    r = run(exe, "list")
     assert r.returncode == 0, r.stderr
     assert "pd-horizontal" in r.stdout and "pd-lyapunov" in r.stdout
-    r = subprocess.run(
-        [exe, "run", "multi-joint", "--set", "duration=0.1", "--json"],
-        check=False,
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
+    r = run(exe, "run", "multi-joint", "--set", "duration=0.1", "--json")
     assert r.returncode == 0, r.stderr
     # the installed package finds its data wherever it was installed
-    probe = subprocess.run(
-        [sys.executable, "-c", "import lab.paths as p; print(p.lessons_dir())"],
-        check=False,
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=60,
-    )
+    probe = run(sys.executable, "-c", "import lab.paths as p; print(p.lessons_dir())")
     assert probe.returncode == 0, probe.stderr
     assert Path(probe.stdout.strip(), "01_pd_horizontal.toml").is_file()
