@@ -60,6 +60,24 @@ def lyapunov(log, kp, dynamics) -> np.ndarray | None:
     return V
 
 
+def error_metrics(log, *, setpoint: bool, diverged: bool, dt: float) -> dict:
+    """Steady-state error, overshoot, settling time, RMS and max error and effort of a
+    non-empty log; the browser calls this on the run so far, `measure` on the whole run."""
+    e = log.e
+    err_norm = np.linalg.norm(e, axis=1)
+    out: dict = {}
+    # a diverged run has no steady state: its last sane sample is not one
+    out["steady_state_error"] = None if diverged else [float(x) for x in e[-1]]
+    if setpoint and not diverged:
+        out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
+    else:
+        out["overshoot"], out["settling_time"] = None, None
+    out["rms_error"] = float(np.sqrt(np.mean(err_norm**2)))
+    out["max_error"] = float(err_norm.max())
+    out["effort"] = float(np.sum(log.tau**2) * dt)
+    return out
+
+
 def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
     """The metrics of one run as a JSON-ready dict (None where a number does not apply)."""
     out: dict = {"diverged": status.diverged, "t_diverged": status.t_diverged}
@@ -67,18 +85,9 @@ def measure(log, status, *, setpoint: bool, kp, dynamics, dt: float) -> dict:
         out["diverge_reason"] = status.reason
     if log.n == 0:
         return out | dict.fromkeys(MEASURED)
-    e = log.e
-    err_norm = np.linalg.norm(e, axis=1)
-    # a diverged run has no steady state: its last sane sample is not one
-    out["steady_state_error"] = None if status.diverged else [float(x) for x in e[-1]]
-    if setpoint and not status.diverged:
-        out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
-    else:
-        out["overshoot"], out["settling_time"] = None, None
-    out["rms_error"] = float(np.sqrt(np.mean(err_norm**2)))
-    out["max_error"] = float(err_norm.max())
+    out |= error_metrics(log, setpoint=setpoint, diverged=status.diverged, dt=dt)
+    err_norm = np.linalg.norm(log.e, axis=1)
     out["final_rms_error"] = float(np.sqrt(np.mean(err_norm[3 * log.n // 4 :] ** 2)))
-    out["effort"] = float(np.sum(log.tau**2) * dt)
     out["final_speed"] = None if status.diverged else float(np.linalg.norm(log.qdot[-1]))
     V = lyapunov(log, kp, dynamics)
     out["lyapunov_max_increase"] = None if V is None or V.size < 2 else float(max(0.0, np.diff(V).max()))

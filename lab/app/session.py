@@ -36,7 +36,7 @@ import numpy as np
 from lab import analysis
 from lab.exceptions import LabError
 from lab.lessons import Lesson
-from lab.metrics import step_metrics
+from lab.metrics import error_metrics
 from lab.runner import Built, build, likely_cause, metrics_of, run_one, theory
 
 TICK = 1.0 / 30.0  # [s] one simulation chunk and one frame (the 3D view updates at 30 Hz)
@@ -444,15 +444,8 @@ class Session:
         out: dict[str, Any] = {"t": frame.t}
         if log.n < 2:
             return out
-        e = log.e
-        out["steady_state_error"] = [float(x) for x in e[-1]]
-        if self.lesson.reference.type == "setpoint" and frame.state != DIVERGED:
-            out["overshoot"], out["settling_time"] = step_metrics(log.t, e)
-        norm = np.linalg.norm(e, axis=1)
-        out["rms_error"] = float(np.sqrt(np.mean(norm**2)))
-        out["max_error"] = float(norm.max())
-        out["effort"] = float(np.sum(log.tau**2) * self.lesson.dt)
-        return out
+        setpoint = self.lesson.reference.type == "setpoint"
+        return out | error_metrics(log, setpoint=setpoint, diverged=frame.state == DIVERGED, dt=self.lesson.dt)
 
     # --- the simulation thread ------------------------------------------------------------
 
